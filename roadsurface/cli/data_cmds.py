@@ -1,0 +1,9 @@
+"""Data subcommands: import, inspect, validate, catalog (being built)."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's subcommands to ``app``."""

@@ -1,0 +1,9 @@
+"""Subcommands of this domain (being built)."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's subcommands to ``app``."""

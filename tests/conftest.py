@@ -1,0 +1,40 @@
+"""Shared test fixtures: synthetic runs in the project run format."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from roadsurface.data.channels import CHANNEL_NAMES  # noqa: E402
+from roadsurface.data.runs import Run, RunMetadata  # noqa: E402
+
+
+def synthetic_run(
+    run_id: str = "r1",
+    n: int = 50,
+    surface: str | None = "dry",
+    split: str | None = "trainval",
+    seed: int = 0,
+    offset: float = 0.0,
+    mu_column: np.ndarray | None = None,
+) -> Run:
+    """A run of ``n`` samples at 10 Hz with smooth random channels."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 0.1
+    data = {"time": t}
+    for i, c in enumerate(CHANNEL_NAMES):
+        data[c] = offset + np.cumsum(rng.normal(0, 1, n)) + i
+    if mu_column is not None:
+        data["mu"] = mu_column
+    return Run(RunMetadata(run_id, surface=surface, split=split, source="test"), pd.DataFrame(data))
+
+
+@pytest.fixture
+def make_run():
+    """Factory of synthetic runs."""
+    return synthetic_run
