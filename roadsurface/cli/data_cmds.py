@@ -1,9 +1,311 @@
-"""Data subcommands: import, inspect, validate, catalog (being built)."""
+"""Data subcommands: ``import``, ``inspect``, ``validate`` and ``catalog``.
+
+``import`` turns CarSim CSV exports and test-drive logs into runs (see
+:mod:`roadsurface.data.importer`), ``inspect`` shows what a run folder holds,
+``validate`` checks a CSV, a run file or a run folder (exit 1 with the reasons
+when invalid), and ``catalog`` prints a scenario catalog (the thesis's by
+default).
+"""
 
 from __future__ import annotations
 
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
 import typer
+from rich.markup import escape
+from rich.progress import track
+from rich.table import Table
+
+from .._io import OutputExistsError
+from ..data.catalog import SPLITS, Catalog
+from ..data.channels import CHANNELS
+from ..data.importer import (
+    DEFAULT_PERIOD_S,
+    EXTRA_COLUMNS,
+    METHODS,
+    ImportOptions,
+    RunInfo,
+    import_files,
+    parse_mapping,
+    read_csv,
+)
+from ..data.runs import MANIFEST_NAME, RunSet, read_runs
+from ..data.validation import (
+    DEFAULT_MAX_GAP,
+    DataValidationError,
+    ValidationReport,
+    validate_run_file,
+    validate_run_folder,
+)
+from ._common import EXIT_INVALID, EXIT_USAGE, console, err_console, fail, user_errors
+
+
+class CatalogFormat(StrEnum):
+    """Output format of ``roadsurface catalog``."""
+
+    table = "table"
+    csv = "csv"
+
+
+_MAP_HELP = (
+    "Rename a column of the input: NAME=CHANNEL, e.g. --map yaw_rate=AVz (repeat for more "
+    "columns). CHANNEL is one of the 15 channels, time, mu, surface, throttle, brake, x, y, "
+    "or - to drop the column."
+)
+_MAX_GAP_HELP = (
+    "Longest gap, in input samples, that --lenient repairs: missing rows in time, or "
+    "consecutive empty/NaN cells in a column. Longer gaps are always errors."
+)
+_LENIENT_HELP = (
+    "Repair gaps of up to --max-gap samples and isolated empty/NaN cells by linear "
+    "interpolation (warns with counts) instead of refusing the file."
+)
+
+
+def _print_report(report: ValidationReport, show_ok: bool = True) -> None:
+    for p in report.errors:
+        err_console.print(f"[red]error:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
+    for p in report.warnings:
+        err_console.print(f"[yellow]warning:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
+    for note in report.notes:
+        err_console.print(f"[dim]{escape(report.file)}: {escape(note)}[/]", highlight=False, soft_wrap=True)
+    if report.ok and show_ok and not report.warnings:
+        console.print(f"[green]ok[/] {escape(report.file)}", highlight=False)
+
+
+def import_cmd(
+    files: list[Path] = typer.Argument(..., help="CSV files with CarSim channel names (or mapped with --map)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Run folder to write into (created if needed)."),
+    surface: str | None = typer.Option(None, help="Road surface of the whole run: ice, wet or dry."),
+    mu: float | None = typer.Option(None, help="Road friction of the whole run (instead of --surface)."),
+    maneuver: str | None = typer.Option(None, help="Maneuver name, e.g. double_lane_change."),
+    target_speed: float | None = typer.Option(None, "--target-speed", help="Target speed of the maneuver, km/h."),
+    vehicle: str | None = typer.Option(None, help="Vehicle name for the metadata."),
+    run_id: str | None = typer.Option(None, "--run-id", help="Run id (one FILE only); default: the file name."),
+    source: str = typer.Option("carsim", help="Producer recorded in the metadata, e.g. carsim or log."),
+    map_: list[str] = typer.Option([], "--map", help=_MAP_HELP),
+    period: float = typer.Option(DEFAULT_PERIOD_S, help="Run sample period in seconds (thesis: 0.1)."),
+    resample: str = typer.Option(
+        "auto", help="auto (box average when the input is at least 2x faster, else linear interpolation), "
+        "average or interpolate."
+    ),
+    lenient: bool = typer.Option(False, "--lenient", help=_LENIENT_HELP),
+    max_gap: int = typer.Option(DEFAULT_MAX_GAP, "--max-gap", help=_MAX_GAP_HELP),
+    force: bool = typer.Option(False, "--force", help="Overwrite runs that already exist in --out."),
+) -> None:
+    """Import CSV files (CarSim exports, logs) as runs resampled to the run period.
+
+    Every file is checked first (channels, numbers, time, gaps, physical ranges); if
+    any file has a problem, all problems are listed with file, line and column, and
+    nothing is written (exit 2). Example:
+
+        roadsurface import dlc_120.csv --out runs/ --surface dry --maneuver double_lane_change
+    """
+    if resample not in METHODS:
+        fail(f"--resample must be one of {', '.join(METHODS)}, got {resample!r}")
+    if out.exists() and not out.is_dir():
+        fail(escape(f"--out {out} is a file; give a folder for the runs"))
+    with user_errors():
+        options = ImportOptions(period_s=period, mapping=parse_mapping(map_), lenient=lenient,
+                                max_gap=max_gap, method=resample)
+        info = RunInfo(run_id=run_id, source=source, surface=surface, mu=mu, maneuver=maneuver,
+                       target_speed_kmh=target_speed, vehicle=vehicle)
+    try:
+        result = import_files(
+            files, out, options, info, force=force,
+            iterate=lambda fs: track(fs, description="checking and resampling", console=err_console,
+                                     transient=True, disable=len(fs) < 2),
+        )
+    except DataValidationError as exc:
+        for report in exc.reports:
+            _print_report(report, show_ok=False)
+        n_err = len(exc.errors)
+        hint = "; --lenient would repair some of them" if any(p.repairable for p in exc.errors) else ""
+        fail(f"{n_err} problem(s) in {len({p.file for p in exc.errors})} file(s); nothing was written{hint}",
+             EXIT_USAGE)
+    except OutputExistsError as exc:
+        fail(escape(f"{exc}; nothing was written"), EXIT_USAGE)
+    except (ValueError, OSError) as exc:
+        fail(escape(str(exc)), EXIT_USAGE)
+    for report in result.reports:
+        for p in report.warnings:
+            err_console.print(f"[yellow]warning:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
+        for note in report.notes:
+            err_console.print(f"[dim]{escape(report.file)}: {escape(note)}[/]", highlight=False, soft_wrap=True)
+    table = Table(title=f"imported into {out}")
+    for col in ("file", "run id", "input samples", "input interval (s)", "method", "samples", "duration (s)"):
+        table.add_column(col, justify="right" if col not in ("file", "run id", "method") else "left",
+                         overflow="fold")
+    for run in result.runs:
+        ex = run.meta.extra
+        table.add_row(
+            str(ex.get("imported_from")), run.run_id, str(ex.get("input_samples")),
+            f"{float(ex.get('input_median_interval_s', float('nan'))):.4g}", str(ex.get("resample_method")),
+            str(run.n_samples), f"{run.duration_s:.2f}",
+        )
+    console.print(table)
+
+
+def _read_run_set(path: Path) -> RunSet:
+    if path.suffix.lower() == ".csv":
+        fail(f"{path} is a CSV file, not a run; check it with `roadsurface validate {path}` "
+             f"or import it with `roadsurface import {path} --out DIR`")
+    with user_errors():
+        return read_runs(path)
+    raise AssertionError("unreachable")
+
+
+def _ground_truth(run_meta_surface: str | None, run_meta_mu: float | None, columns: list[str]) -> str:
+    parts = []
+    if run_meta_surface is not None:
+        parts.append(run_meta_surface)
+    if run_meta_mu is not None:
+        parts.append(f"mu {run_meta_mu:g}")
+    parts += [f"{c} column" for c in ("surface", "mu") if c in columns]
+    return ", ".join(parts) or "-"
+
+
+def _min_max(v: np.ndarray) -> tuple[str, str]:
+    finite = v[np.isfinite(v)]
+    if finite.size == 0:
+        return "-", "-"
+    return f"{finite.min():.4g}", f"{finite.max():.4g}"
+
+
+def inspect_cmd(
+    path: Path = typer.Argument(..., help="A run folder (with manifest.json) or one .parquet run file."),
+) -> None:
+    """Show the runs of a folder (or one run file) and the range of every channel.
+
+    Example: roadsurface inspect runs/
+    """
+    runs = _read_run_set(path)
+    table = Table(title=f"{len(runs)} run(s) in {path}")
+    for col in ("run id", "source", "maneuver", "surface / mu", "split", "samples", "duration (s)", "period (s)"):
+        table.add_column(col, justify="right" if col in ("samples", "duration (s)", "period (s)") else "left",
+                         overflow="fold")
+    for run in runs:
+        m = run.meta
+        table.add_row(
+            run.run_id, m.source, m.maneuver or "-", _ground_truth(m.surface, m.mu, list(run.data.columns)),
+            m.split or "-", str(run.n_samples), f"{run.duration_s:.2f}", f"{m.sample_period_s:g}",
+        )
+    console.print(table)
+    ranges = Table(title=f"channel ranges over {runs.n_samples} samples")
+    for col in ("channel", "unit", "min", "max", "description"):
+        ranges.add_column(col, justify="right" if col in ("min", "max") else "left", overflow="fold")
+    for ch in CHANNELS:
+        v = np.concatenate([r.data[ch.name].to_numpy(dtype=np.float64) for r in runs])
+        ranges.add_row(ch.name, ch.unit, *_min_max(v), ch.description)
+    for extra in EXTRA_COLUMNS:
+        parts = [r.data[extra].to_numpy(dtype=np.float64) for r in runs if extra in r.data.columns]
+        if parts:
+            ranges.add_row(extra, "", *_min_max(np.concatenate(parts)), f"extra column in {len(parts)} run(s)")
+    console.print(ranges)
+
+
+def validate_cmd(
+    path: Path = typer.Argument(..., help="A CSV file to import, a .parquet run file, or a run folder."),
+    map_: list[str] = typer.Option([], "--map", help=_MAP_HELP + " (CSV only)"),
+    lenient: bool = typer.Option(False, "--lenient", help="Count repairable problems as warnings (CSV only)."),
+    max_gap: int = typer.Option(DEFAULT_MAX_GAP, "--max-gap", help=_MAX_GAP_HELP),
+) -> None:
+    """Check data without writing anything: exit 0 when valid, 1 with the reasons when not.
+
+    A CSV file gets every check `roadsurface import` makes; a run file or folder is
+    checked against the run format (complete finite channels, fixed period, physical
+    ranges, manifest). Example: roadsurface validate export.csv --map yaw_rate=AVz
+    """
+    if not path.exists():
+        fail(f"{path}: no such file or folder")
+    with user_errors():
+        options = ImportOptions(mapping=parse_mapping(map_), lenient=lenient, max_gap=max_gap)
+    reports: list[ValidationReport] = []
+    if path.is_dir():
+        has_runs = (path / MANIFEST_NAME).exists() or any(path.glob("*.parquet"))
+        csvs = sorted(path.glob("*.csv"))
+        if has_runs:
+            reports += validate_run_folder(path)
+        reports += [read_csv(f, options)[1] for f in csvs]
+        if not reports:
+            fail(f"{path}: holds no runs (manifest.json, *.parquet) and no *.csv files")
+    elif path.suffix.lower() == ".csv":
+        reports.append(read_csv(path, options)[1])
+    else:
+        reports.append(validate_run_file(path))
+    for report in reports:
+        _print_report(report, show_ok=False)
+    n_err = sum(len(r.errors) for r in reports)
+    files = reports
+    if n_err:
+        bad = sum(1 for r in reports if not r.ok)
+        err_console.print(f"[bold red]invalid:[/] {n_err} problem(s) in {bad} of {len(files)} file(s)",
+                          highlight=False)
+        raise typer.Exit(EXIT_INVALID)
+    n_warn = sum(len(r.warnings) for r in reports)
+    tail = f" ({n_warn} repairable problem(s) that --lenient repairs on import)" if n_warn else ""
+    console.print(f"[green]valid:[/] {escape(str(path))}: {len(files)} file(s) checked{tail}", highlight=False)
+
+
+def _catalog_frame(cat: Catalog) -> pd.DataFrame:
+    df = cat.to_frame()
+    df["queries"] = df["queries"].astype("Int64")
+    df["seed"] = df["seed"].astype("Int64")
+    return df
+
+
+def _catalog_totals(df: pd.DataFrame) -> str:
+    counts = df["split"].value_counts()
+    per_split = ", ".join(f"{s} {int(counts[s])}" for s in ("trainval", "train", "val", "test") if s in counts)
+    test = df[df["split"] == "test"]
+    q = int(test["queries"].fillna(0).sum())
+    missing = int(test["queries"].isna().sum())
+    text = f"runs: {len(df)} ({per_split}); test queries: {q}"
+    if missing:
+        text += f" ({missing} test run(s) without a query count)"
+    return text
+
+
+def catalog_cmd(
+    source: str = typer.Argument("thesis", help="thesis (the shipped Tables 5.3-5.5 catalog) or a .csv/.toml file."),
+    fmt: CatalogFormat = typer.Option(CatalogFormat.table, "--format", help="table (Rich) or csv (to stdout)."),
+    split: str | None = typer.Option(None, help="Only rows of this split: trainval, train, val or test."),
+) -> None:
+    """Print a scenario catalog with totals (runs per split, sum of test queries).
+
+    `--format csv` writes plain CSV to stdout (totals go to stderr), so
+    `roadsurface catalog --format csv > my.csv` gives an editable catalog that
+    `roadsurface catalog my.csv` reads back.
+    """
+    if split is not None and split not in SPLITS:
+        fail(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
+    with user_errors():
+        cat = Catalog.load(source)
+        if split is not None:
+            cat = cat.filter(split=split)
+    df = _catalog_frame(cat)
+    totals = _catalog_totals(df)
+    if fmt is CatalogFormat.csv:
+        typer.echo(df.to_csv(index=False), nl=False)
+        err_console.print(totals, highlight=False)
+        return
+    table = Table(title=f"catalog {cat.name}")
+    short = {"run_id": "run id", "target_speed_kmh": "km/h", "duration_s": "dur. (s)"}
+    for col in df.columns:
+        table.add_column(short.get(col, col), justify="right" if col in ("mu", "target_speed_kmh", "duration_s", "queries", "seed")
+                         else "left", overflow="fold")
+    for row in df.itertuples(index=False):
+        table.add_row(*["" if pd.isna(v) else (f"{v:g}" if isinstance(v, float) else str(v)) for v in row])
+    console.print(table)
+    console.print(totals, highlight=False)
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's subcommands to ``app``."""
+    app.command("import")(import_cmd)
+    app.command("inspect")(inspect_cmd)
+    app.command("validate")(validate_cmd)
+    app.command("catalog")(catalog_cmd)

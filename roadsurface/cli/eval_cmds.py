@@ -1,9 +1,184 @@
-"""Subcommands of this domain (being built)."""
+"""Evaluation subcommands: ``train``, ``evaluate`` and ``reproduce`` (the thesis's Chapter 5)."""
 
 from __future__ import annotations
 
+import shlex
+import sys
+from pathlib import Path
+
 import typer
+
+from ._common import EXIT_FAILED, console, err_console, fail, user_errors
+
+
+def _command_line() -> str:
+    return "roadsurface " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _floats(text: str | None, what: str) -> list[float] | None:
+    if not text:
+        return None
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        fail(f"{what}: expected comma-separated numbers, got {text!r}")
+
+
+def _ints(text: str | None, what: str) -> list[int] | None:
+    if not text:
+        return None
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        fail(f"{what}: expected comma-separated integers, got {text!r}")
+
+
+def _summary_table(doc: dict) -> None:  # type: ignore[type-arg]
+    from rich.table import Table
+
+    from ..evaluation.report import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label
+
+    t = Table(title="Table 5.10: ours (thesis)")
+    for col in ("model", "accuracy", "without BIT/A&B", "training", "storage", "predict / query", "batched"):
+        t.add_column(col)
+    for name, s in doc["summary"].items():
+        th = s.get("thesis") or {}
+
+        def both(ours: str, theirs: str | None) -> str:
+            return ours + (f" ({theirs})" if theirs else "")
+
+        t.add_row(
+            model_label(name, doc["models"][name]),
+            both(fmt_pct(s["accuracy"]), fmt_pct(th.get("accuracy")) if th else None),
+            both(fmt_pct(s["accuracy_excluding"]), fmt_pct(th.get("accuracy_excluding")) if th else None),
+            both(fmt_duration(s["train_seconds"]), fmt_duration(th.get("train_seconds")) if th else None),
+            both(fmt_kb(s["storage_bytes"]), fmt_kb(th.get("storage_bytes")) if th else None),
+            both(fmt_seconds(s["mean_predict_seconds"]), fmt_seconds(th.get("mean_predict_seconds")) if th else None),
+            fmt_seconds(s["mean_predict_seconds_batched"]),
+        )
+    console.print(t)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's subcommands to ``app``."""
+    """Add ``train``, ``evaluate`` and ``reproduce`` to ``app``."""
+
+    @app.command("reproduce")
+    def reproduce_cmd(
+        out: Path = typer.Option(..., "--out", "-o", help="Folder for results.json, report.md, figures/ and models/."),
+        preset: str = typer.Option("fast", help="LSTM training: 'fast' (early stopping, ~minutes) or 'thesis' (100 epochs, batch 15)."),
+        quick: bool = typer.Option(False, "--quick", help="Smoke run: 2 train/validation runs per surface and maneuver, all 12 test runs, a small LSTM for 2 epochs, a small NW grid (<= 3 min)."),
+        catalog: str = typer.Option("thesis", help="'thesis' (Tables 5.3-5.5) or a catalog CSV/TOML file."),
+        seed: int = typer.Option(0, help="Added to every run's simulation seed; seeds the train/validation split and the LSTM."),
+        normalisation: str = typer.Option("thesis", help="'thesis' (eq. 5.1 as printed), 'minmax' or 'zscore'; fitted on the training runs only."),
+        epochs: int | None = typer.Option(None, help="Override the LSTM preset's number of epochs."),
+        latency_sample: int | None = typer.Option(None, help="Time the single-query path on this many test queries spread evenly (default: all)."),
+        cache_dir: Path | None = typer.Option(None, help="Run cache folder (default $ROADSURFACE_CACHE_DIR or ~/.cache/roadsurface)."),
+        no_cache: bool = typer.Option(False, "--no-cache", help="Simulate even if cached runs exist (and refresh the cache)."),
+        jobs: int | None = typer.Option(None, help="Parallel simulation processes (default: one per usable core)."),
+        tune_bandwidths: str | None = typer.Option(None, help="Comma-separated sigma grid for the re-tuned Nadaraya-Watson."),
+        tune_neighbors: str | None = typer.Option(None, help="Comma-separated K grid for the re-tuned Nadaraya-Watson."),
+        force: bool = typer.Option(False, "--force", help="Overwrite the results and models of an earlier run in OUT."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    ) -> None:
+        """Rebuild the thesis's road-surface experiment end to end and compare with it.
+
+        Simulates the thesis catalog (or reuses cached runs keyed by catalog,
+        simulator version and seed), builds 10-sample windows, trains the LSTM,
+        fits Nadaraya-Watson with sigma=0.505, K=10 and a variant re-tuned on
+        the validation runs, evaluates all three on the 12 test runs (2575
+        queries) and writes Tables 5.9 and 5.10 side by side with the thesis,
+        confusion matrices, a pie chart per run and model (Figures 5.5-5.28),
+        the Appendix B measurement plots and a per-run accuracy chart.
+
+        Example: roadsurface reproduce --out results/fast
+        """
+        from ..evaluation.pipeline import PipelineError, ReproduceOptions, reproduce
+
+        opts = ReproduceOptions(
+            out=out, preset=preset, quick=quick, catalog=catalog, seed=seed, normalisation=normalisation,
+            epochs=epochs, latency_sample=latency_sample, cache_dir=cache_dir, use_cache=not no_cache,
+            jobs=jobs, force=force, progress=progress,
+            tune_bandwidths=_floats(tune_bandwidths, "--tune-bandwidths"),
+            tune_neighbors=_ints(tune_neighbors, "--tune-neighbors"), command=_command_line(),
+        )
+        try:
+            with user_errors():
+                doc = reproduce(opts, console=err_console)
+        except PipelineError as exc:
+            fail(str(exc), EXIT_FAILED)
+        _summary_table(doc)
+        console.print(f"report: {out / 'report.md'}  results: {out / 'results.json'}  "
+                      f"total {doc['timings']['total']:.0f} s")
+
+    @app.command("train")
+    def train_cmd(
+        model: str = typer.Option(..., "--model", "-m", help="'lstm' or 'nw' (Nadaraya-Watson)."),
+        runs: Path = typer.Option(..., "--runs", help="Run folder (or one .parquet); runs of split 'test' are not used."),
+        out: Path = typer.Option(..., "--out", "-o", help="Folder to save the model in."),
+        preset: str = typer.Option("fast", help="LSTM training preset: 'fast' or 'thesis'."),
+        epochs: int | None = typer.Option(None, help="Override the LSTM preset's epochs."),
+        hidden_sizes: str | None = typer.Option(None, help="LSTM layer sizes, comma-separated (default 130,30,125,115)."),
+        bandwidth: float = typer.Option(0.505, help="Nadaraya-Watson sigma (Sec. 5.3)."),
+        neighbors: int = typer.Option(10, help="Nadaraya-Watson K (Algorithm 4)."),
+        tune: bool = typer.Option(False, "--tune", help="Nadaraya-Watson: choose sigma and K on the validation runs."),
+        seed: int = typer.Option(0, help="Seed of the train/validation split and the LSTM."),
+        normalisation: str = typer.Option("thesis", help="'thesis', 'minmax' or 'zscore' (fitted on the training runs)."),
+        window: int = typer.Option(10, help="Samples per window."),
+        val_fraction: float = typer.Option(0.1, help="Share of runs held out for validation (by run)."),
+        force: bool = typer.Option(False, "--force", help="Overwrite an existing model folder."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    ) -> None:
+        """Train one model on a folder of runs and save it (normaliser included).
+
+        Runs marked 'train'/'val' keep their split; 'trainval' runs and runs
+        with no split are split 90/10 by run. Training time is recorded in the
+        model folder for `roadsurface evaluate`.
+
+        Example: roadsurface train --model nw --runs runs/ --out models/nw
+        """
+        from ..evaluation.pipeline import PipelineError, train
+
+        try:
+            with user_errors():
+                rec = train(
+                    model, runs, out, preset=preset, epochs=epochs, seed=seed, normalisation=normalisation,
+                    window=window, val_fraction=val_fraction, bandwidth=bandwidth, n_neighbors=neighbors,
+                    tune=tune, hidden_sizes=_ints(hidden_sizes, "--hidden-sizes"), force=force,
+                    progress=progress, console=err_console,
+                )
+        except PipelineError as exc:
+            fail(str(exc), EXIT_FAILED)
+        console.print(f"saved {out} ({rec['storage_bytes']} bytes, fit {rec['train_seconds']:.2f} s)")
+
+    @app.command("evaluate")
+    def evaluate_cmd(
+        model: Path = typer.Option(..., "--model", "-m", help="A saved model folder (from `train` or `reproduce`)."),
+        runs: Path = typer.Option(..., "--runs", help="Run folder (or one .parquet): simulated or imported logs with surface or mu."),
+        out: Path = typer.Option(..., "--out", "-o", help="Folder for results.json, predictions.npz, report.md, figures/."),
+        split: str = typer.Option("auto", help="Runs to evaluate: 'auto' (the 'test' runs if any, else all), 'all', or a split name."),
+        name: str | None = typer.Option(None, help="Model name in the results (default: from the model folder)."),
+        latency_sample: int | None = typer.Option(None, help="Time the single-query path on this many queries (default: all)."),
+        measurement_plots: bool = typer.Option(True, "--measurement-plots/--no-measurement-plots", help="Draw each run's 15 channels (Appendix B) in the report."),
+        force: bool = typer.Option(False, "--force", help="Overwrite earlier results in OUT."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    ) -> None:
+        """Evaluate a saved model on runs: accuracy per run, confusion matrix, timings, report.
+
+        Runs that match a thesis test run (surface, maneuver, target speed) are
+        shown beside the thesis's figures.
+
+        Example: roadsurface evaluate --model out/models/lstm --runs my_logs/ --out eval/
+        """
+        from ..evaluation.pipeline import PipelineError, evaluate
+
+        try:
+            with user_errors():
+                doc = evaluate(
+                    model, runs, out, split=None if split == "all" else split, name=name,
+                    latency_sample=latency_sample, force=force, progress=progress, console=err_console,
+                    command=_command_line(), measurement_plots=measurement_plots,
+                )
+        except PipelineError as exc:
+            fail(str(exc), EXIT_FAILED)
+        _summary_table(doc)
+        console.print(f"report: {out / 'report.md'}")

@@ -1,9 +1,208 @@
-"""Subcommands of this domain (being built)."""
+"""LSTM subcommands: ``roadsurface tune`` (Hyperband, Table 5.6) and ``roadsurface export`` (ONNX)."""
 
 from __future__ import annotations
 
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
 import typer
+
+from ._common import EXIT_FAILED, EXIT_USAGE, console, fail, user_errors
+
+
+class ExportFormat(StrEnum):
+    """Formats of ``roadsurface export``."""
+
+    onnx = "onnx"
+
+
+class Normalisation(StrEnum):
+    """Normalisations of :class:`roadsurface.data.windows.Normaliser`."""
+
+    thesis = "thesis"
+    minmax = "minmax"
+    zscore = "zscore"
+
+
+class Activation(StrEnum):
+    """LSTM cell activations."""
+
+    relu = "relu"
+    tanh = "tanh"
+
+
+BEST_FILE = "best_params.json"
+TRIALS_FILE = "trials.csv"
+FIGURE_FILE = "tuning_history.png"
+
+
+def tune_cmd(
+    runs: Path = typer.Option(..., "--runs", help="Run folder (simulated or imported) with train/trainval runs."),
+    out: Path = typer.Option(..., "--out", "-o", help=f"Folder for {BEST_FILE}, {TRIALS_FILE}, {FIGURE_FILE} and the default study file."),
+    trials: int = typer.Option(20, "--trials", min=1, help="Trials this worker runs (others may share the study)."),
+    timeout: float | None = typer.Option(None, "--timeout", help="Stop starting new trials after this many seconds."),
+    storage: str | None = typer.Option(
+        None, "--storage",
+        help="Optuna storage URL shared by workers, e.g. sqlite:///tune/study.db or postgresql://... "
+        "Default: an SQLite file study.db in --out (run again to resume).",
+    ),
+    study: str = typer.Option("lstm", "--study", help="Study name; workers with the same storage and name share it."),
+    max_epochs: int = typer.Option(30, "--max-epochs", min=1, help="Epochs of a trial that is never pruned (Hyperband's max resource)."),
+    min_epochs: int = typer.Option(1, "--min-epochs", min=1, help="Hyperband's min resource in epochs."),
+    batch_size: int = typer.Option(256, "--batch-size", min=1, help="Batch size during the search."),
+    activation: Activation = typer.Option(Activation.relu, "--activation", help="LSTM cell activation (relu = the thesis's)."),
+    normalisation: Normalisation = typer.Option(Normalisation.thesis, "--normalisation", help="Channel normalisation, fitted on the training runs (eq. 5.1 = thesis)."),
+    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of trainval runs held out for validation (by run)."),
+    split_seed: int = typer.Option(0, "--split-seed", help="Seed of the run-wise train/validation split."),
+    seed: int | None = typer.Option(None, "--seed", help="Sampler seed; give each worker its own (default random)."),
+    threads: int | None = typer.Option(None, "--threads", help="Torch threads for this worker."),
+    force: bool = typer.Option(False, "--force", help=f"Overwrite a {BEST_FILE} written for another study."),
+) -> None:
+    """Search the LSTM architecture with Hyperband over Table 5.6's space.
+
+    Layers 1-10, units 5-150 in steps of 5, dropout 0.1-0.8, L1 1e-6..1e-1;
+    objective: validation accuracy (best epoch); Optuna's Hyperband pruner
+    stops weak trials early. The study is stored (SQLite by default), so the
+    same command resumes it, and several workers share it:
+
+      roadsurface tune --runs runs/ --out tune/ --trials 50
+      roadsurface tune --runs runs/ --out tune/ --storage sqlite:///$PWD/tune/study.db --seed 2 &
+
+    Writes best_params.json (LSTMClassifier arguments and the study's tally),
+    trials.csv and tuning_history.png in --out.
+    """
+    import optuna
+
+    from .._io import read_json, write_json, write_text
+    from ..data.runs import read_runs
+    from ..data.windows import protocol_datasets
+    from ..models.hyperband import best_params, default_storage, make_study, tune
+
+    out.mkdir(parents=True, exist_ok=True)
+    best_path = out / BEST_FILE
+    if best_path.exists() and not force:
+        with user_errors():
+            previous = read_json(best_path)
+        if previous.get("study") != study:
+            fail(f"{best_path} holds study {previous.get('study')!r}, not {study!r}; pass --force to overwrite it")
+    url = storage or default_storage(out)
+    with user_errors():
+        run_set = read_runs(runs)
+        data = protocol_datasets(run_set, method=normalisation.value, val_fraction=val_fraction, seed=split_seed)
+        if len(data.train) == 0:
+            fail(f"{runs}: no training windows (runs shorter than 10 samples?)")
+        if len(data.val) == 0:
+            fail(f"{runs}: no validation windows; add runs or raise --val-fraction")
+        make_study(url, study, min_epochs, max_epochs, seed=seed)
+    console.print(
+        f"study [bold]{study}[/] at {url}: {len(data.train)} training / {len(data.val)} validation windows "
+        f"from {len(data.train_ids)} / {len(data.val_ids)} runs"
+    )
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        result = tune(
+            data.train.X, data.train.surface, data.val.X, data.val.surface, url, study,
+            n_trials=trials, timeout=timeout, min_epochs=min_epochs, max_epochs=max_epochs,
+            batch_size=batch_size, cell_activation=activation.value, seed=seed, num_threads=threads,
+            show_progress_bar=True,
+        )
+    except (RuntimeError, optuna.exceptions.OptunaError) as exc:
+        fail(f"tuning failed: {exc}", EXIT_FAILED)
+    try:
+        best = best_params(result, url)
+    except ValueError as exc:
+        fail(str(exc), EXIT_FAILED)
+    best.update({"cell_activation": activation.value, "normalisation": normalisation.value,
+                 "max_epochs": max_epochs, "batch_size": batch_size})
+    write_json(best_path, best, force=True)
+    write_text(out / TRIALS_FILE, result.trials_dataframe().to_csv(index=False), force=True)
+    _plot_history(result, out / FIGURE_FILE)
+    t = best["trials"]
+    console.print(
+        f"best val accuracy [bold]{best['val_accuracy']:.4f}[/] (trial {best['trial']}): "
+        f"hidden_sizes={best['hidden_sizes']} dropout={best['dropout']} l1={best['l1']:g}; "
+        f"{t['complete']} complete, {t['pruned']} pruned, {t['failed']} failed"
+    )
+    console.print(f"wrote {best_path}, {out / TRIALS_FILE}, {out / FIGURE_FILE}")
+
+
+def _plot_history(study: Any, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import optuna
+
+    from .._io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for state, colour in ((optuna.trial.TrialState.COMPLETE, "tab:blue"), (optuna.trial.TrialState.PRUNED, "tab:gray")):
+        pts = [(t.number, max(t.intermediate_values.values())) for t in study.trials
+               if t.state == state and t.intermediate_values]
+        if pts:
+            ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=14, color=colour,
+                       label=state.name.lower())
+    done = sorted((t.number, t.value) for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE)
+    if done:
+        best, xs, ys = -1.0, [], []
+        for n, v in done:
+            best = max(best, v)
+            xs.append(n)
+            ys.append(best)
+        ax.step(xs, ys, where="post", color="tab:red", label="best so far")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("validation accuracy (best epoch)")
+    ax.set_title(f"Hyperband study {study.study_name!r}")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    with atomic_path(path, force=True) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+
+
+def export_cmd(
+    model: Path = typer.Argument(..., help="Saved LSTM model folder (written by save / roadsurface train)."),
+    fmt: ExportFormat = typer.Option(ExportFormat.onnx, "--format", help="Export format."),
+    out: Path = typer.Option(..., "--out", "-o", help="File to write, e.g. surface.onnx."),
+    check: bool = typer.Option(True, "--check/--no-check", help="Run the export in ONNX Runtime and compare with PyTorch."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
+) -> None:
+    """Export a saved LSTM model to ONNX for ONNX Runtime deployment.
+
+    Input 'windows' float32 (batch, 10, channels), already normalised with the
+    model's normaliser.json; output 'probabilities' (classifier) or 'outputs'
+    (regressor). With --check (default) the exported graph is run on random
+    windows and must match PyTorch to 1e-5.
+
+      roadsurface export models/lstm --format onnx --out lstm.onnx
+    """
+    import numpy as np
+
+    from ..models import load_model
+    from ..models.lstm import LSTMClassifier, LSTMRegressor
+    from ..models.onnx_export import INPUT_NAME, export_onnx, onnx_session
+
+    with user_errors():
+        est = load_model(model)
+    if not isinstance(est, LSTMClassifier | LSTMRegressor):
+        fail(f"{model}: a {type(est).__name__} cannot be exported to ONNX (only the LSTM models)", EXIT_USAGE)
+    with user_errors():
+        path = export_onnx(est, out, force=force)
+    size = path.stat().st_size
+    if check:
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-1, 0, size=(64, est.window_, est.n_features_in_)).astype(np.float32)
+        got = onnx_session(path).run(None, {INPUT_NAME: x})[0]
+        ref = est.predict_proba(x) if isinstance(est, LSTMClassifier) else est.predict(x).reshape(len(x), -1)
+        err = float(np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref))))
+        if err > 1e-5:
+            fail(f"{path}: ONNX Runtime differs from PyTorch by {err:.2e} (> 1e-5)", EXIT_FAILED)
+        console.print(f"checked in ONNX Runtime: max difference {err:.1e}")
+    console.print(f"wrote {path} ({size / 1024:.1f} KiB)")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's subcommands to ``app``."""
+    """Add ``tune`` and ``export`` to ``app``."""
+    app.command("tune")(tune_cmd)
+    app.command("export")(export_cmd)

@@ -1,9 +1,87 @@
-"""Subcommands of this domain (being built)."""
+"""``roadsurface simulate`` and ``roadsurface plot-run``: the open vehicle simulator's commands."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from ._common import EXIT_FAILED, console, err_console, fail, user_errors
+
+
+def simulate(
+    out: Path = typer.Option(..., "--out", help="Folder to write the runs into (Parquet + manifest.json)."),
+    catalog: str = typer.Option(
+        "thesis", "--catalog", help="'thesis' for the 146 runs of Tables 5.3-5.5, or a catalog CSV/TOML file."
+    ),
+    split: str | None = typer.Option(None, "--split", help="Only rows of this split (trainval or test)."),
+    only: list[str] | None = typer.Option(None, "--only", help="Only this run id (repeat for several)."),
+    jobs: int = typer.Option(1, "--jobs", min=1, help="Worker processes (runs are vectorised within each)."),
+    noise: bool = typer.Option(False, "--noise", help="Add the default sensor-noise model (off by default)."),
+    vehicle: Path | None = typer.Option(
+        None, "--vehicle", help="Vehicle parameter JSON (default: the C-class hatchback; copy and edit it)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Overwrite runs that already exist in --out."),
+) -> None:
+    """Simulate a scenario catalog and write the runs (15 channels + ground truth at 10 Hz).
+
+    Each row's maneuver (Appendix A) is driven on a road of the row's mu by the
+    closed-loop driver; the runs are written in the project run format with the
+    channels of Table 5.1 in thesis units. Runs that go unstable are reported
+    with their state and left out; the others are still written (exit code 3).
+
+    Example: roadsurface simulate --catalog thesis --split test --out runs/test
+    """
+    from ..data.catalog import Catalog
+    from ..data.runs import run_path, write_runs
+    from ..simulator import load_vehicle, simulate_catalog
+
+    with user_errors():
+        cat = Catalog.load(catalog).filter(split=split, only=list(only) if only else None)
+        if len(cat) == 0:
+            fail(f"catalog {catalog}: no rows match --split {split}")
+        veh = load_vehicle(vehicle) if vehicle is not None else None
+        if not force:
+            clash = [s.run_id for s in cat if run_path(out, s.run_id).exists()]
+            if clash:
+                fail(f"{len(clash)} run(s) exist in {out} (first: {clash[0]}); pass --force to overwrite")
+    result = simulate_catalog(cat, jobs=jobs, progress=True, noise=noise or None, vehicle=veh)
+    with user_errors():
+        write_runs(result.runs, out, force=force)
+    console.print(
+        f"wrote {len(result.runs)} run(s) to {out} "
+        f"({result.simulated_time_s:.0f} s simulated in {result.wall_time_s:.1f} s, "
+        f"{result.realtime_factor:.1f}x real time)"
+    )
+    if result.failures:
+        for run_id, msg in result.failures.items():
+            err_console.print(f"[bold red]failed:[/] {run_id}: {msg}", highlight=False)
+        raise typer.Exit(EXIT_FAILED)
+
+
+def plot_run_cmd(
+    run: Path = typer.Argument(..., help="A run file (.parquet) or a folder holding exactly one run."),
+    out: Path = typer.Option(..., "--out", help="PNG file to write."),
+    run_id: str | None = typer.Option(None, "--run-id", help="Which run, when RUN is a folder of several."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing PNG."),
+) -> None:
+    """Draw the Appendix B figure of a run: all 15 channels against time, with units."""
+    from ..data.plots import plot_run
+    from ..data.runs import read_runs
+
+    with user_errors():
+        runs = read_runs(run)
+        if run_id is not None:
+            chosen = runs.get(run_id)
+        elif len(runs) == 1:
+            chosen = runs[0]
+        else:
+            fail(f"{run} holds {len(runs)} runs; choose one with --run-id")
+        plot_run(chosen, out, force=force)
+    console.print(f"wrote {out}")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's subcommands to ``app``."""
+    """Add ``simulate`` and ``plot-run`` to ``app``."""
+    app.command("simulate")(simulate)
+    app.command("plot-run")(plot_run_cmd)

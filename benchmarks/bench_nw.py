@@ -1,0 +1,312 @@
+"""Benchmark: Nadaraya-Watson query latency at the thesis's size and beyond.
+
+Synthetic, seeded, thesis-shaped data: 134 training runs x 278 samples of 15
+random-walk channels (per-channel step sizes), sliding 10-sample windows
+(36,046 windows of 10 x 15 = 150 features, normalised with the thesis's
+min-max formula on the training data), and 12 test runs giving 2,580 query
+windows (the thesis had 2,575). Scale ``s`` multiplies the number of training
+runs.
+
+Measured in one process, so ratios are meaningful on a busy machine:
+
+* ours: ``NadarayaWatsonClassifier(bandwidth=0.505, n_neighbors=10)`` with each
+  backend - single-query latency (one ``predict_mu`` call per query; median
+  and 10th percentile over the queries) and batched cost per query (one call
+  on all queries);
+* the literal max-heap reference (Algorithm 4, what the thesis ran) on a few
+  queries;
+* scikit-learn ``KNeighborsRegressor(n_neighbors=10)`` (plain K-NN mean);
+* statsmodels ``KernelReg`` (local constant, all points, ``bw = [sigma] * 150``)
+  on a 1/10 training subsample, *extrapolated* linearly to the full set
+  (its cost is linear in the training size) and labelled as such;
+* agreement: neighbour sets of every backend against exact ``brute``
+  (HNSW: recall@10, same surface, max |mu difference|).
+
+Usage::
+
+    python benchmarks/bench_nw.py --out bench_out            # 1x and 10x (< 3 min)
+    python benchmarks/bench_nw.py --scales 1,10,100 --out ... # needs ~8 GB RAM
+
+Writes ``bench_nw.json`` and ``bench_nw.png`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roadsurface.models.nadaraya_watson import NadarayaWatsonClassifier
+
+THESIS_S_PER_QUERY = 0.218  # Sec. 5.4, Table 5.10
+SIGMA, K = 0.505, 10
+WINDOW, CHANNELS = 10, 15
+
+
+def log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def make_runs(n_runs: int, length: int, seed: int) -> list[np.ndarray]:
+    """Random-walk runs (length, 15) with per-run, per-channel step sizes."""
+    rng = np.random.default_rng(seed)
+    return [np.cumsum(rng.normal(size=(length, CHANNELS)) * rng.uniform(0.02, 0.1, CHANNELS), axis=0)
+            for _ in range(n_runs)]
+
+
+def windows(runs: list[np.ndarray]) -> np.ndarray:
+    parts = [np.lib.stride_tricks.sliding_window_view(r, (WINDOW, CHANNELS)).reshape(-1, WINDOW, CHANNELS)
+             for r in runs]
+    return np.concatenate(parts).astype(np.float32)
+
+
+def dataset(scale: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Training windows (scale x 36,046) and the 2,580 test windows, normalised (eq. 5.1)."""
+    X = windows(make_runs(134 * scale, 278, seed))
+    lo, hi = X.min(axis=(0, 1)), X.max(axis=(0, 1))
+    X = (X - hi) / (hi - lo)  # the thesis's printed formula, range [-1, 0]
+    Q = (windows(make_runs(12, 224, seed + 1000)) - hi) / (hi - lo)
+    rng = np.random.default_rng(seed)
+    run_surface = rng.integers(0, 3, 134 * scale)
+    y = np.repeat(run_surface, 278 - WINDOW + 1)
+    return {"X": X.astype(np.float32), "y": y, "Q": Q.astype(np.float32)}
+
+
+def single_latency(fn: Any, queries: np.ndarray) -> dict[str, float]:
+    fn(queries[:1])  # warm up
+    ts = []
+    for i in range(len(queries)):
+        t = time.perf_counter()
+        fn(queries[i : i + 1])
+        ts.append(time.perf_counter() - t)
+    a = np.array(ts)
+    return {"median_s": float(np.median(a)), "p10_s": float(np.percentile(a, 10)),
+            "p90_s": float(np.percentile(a, 90)), "n": len(a)}
+
+
+def batched(fn: Any, queries: np.ndarray, repeats: int = 2) -> dict[str, float]:
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn(queries)
+        best = min(best, time.perf_counter() - t)
+    return {"per_query_s": float(best / len(queries)), "total_s": float(best), "n": len(queries)}
+
+
+def fmt(s: float) -> str:
+    return f"{s * 1e3:9.3f} ms"
+
+
+def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None:
+    t0 = time.perf_counter()
+    data = dataset(scale, args.seed)
+    X, y, Q = data["X"], data["y"], data["Q"]
+    log(f"scale {scale}x: {len(X):,} training windows {X.shape[1:]}, {len(Q):,} queries "
+        f"(data {time.perf_counter() - t0:.1f} s)")
+    n_single = args.single if scale == 1 else max(20, args.single // 4)
+    n_batch = len(Q) if scale <= 10 else min(len(Q), 256)
+    q_single = Q[:: max(1, len(Q) // n_single)][:n_single]
+    q_batch = Q[:n_batch]
+    out: dict[str, Any] = {"n_train": int(len(X)), "backends": {}}
+    backends = ["brute", "pca", "faiss", "hnsw"] + (["sklearn"] if scale == 1 else [])
+    if scale > args.hnsw_max_scale:
+        backends.remove("hnsw")
+    if scale >= 100:
+        backends = [b for b in backends if b in ("pca", "faiss")]
+    exact_idx = None
+    exact_mu = exact_surface = None
+    for name in backends:
+        t = time.perf_counter()
+        clf = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend=name).fit(X, y)
+        fit_s = time.perf_counter() - t
+        entry: dict[str, Any] = {"fit_s": fit_s}
+        slow = name == "sklearn"  # a ball tree in 150 dimensions: measure on fewer queries
+        qs_, qb_ = (q_single[:50], q_batch[:256]) if slow else (q_single, q_batch)
+        entry["single"] = single_latency(clf.predict_mu, qs_)
+        entry["batch"] = batched(clf.predict_mu, qb_, repeats=1 if slow or scale > 1 else 2)
+        _, idx = clf.backend_.kneighbors(qb_.reshape(len(qb_), -1).astype(np.float64), K)
+        mu = clf.predict_mu(qb_)
+        surface = clf.predict(qb_)
+        if exact_idx is None:
+            exact_idx, exact_mu, exact_surface = idx, mu, surface
+            entry["reference_for_agreement"] = True
+        m = len(qb_)
+        entry["identical_neighbours"] = float(np.mean(np.all(idx == exact_idx[:m], axis=1)))
+        entry["recall_at_10"] = float(np.mean([len(set(a) & set(b)) / K for a, b in zip(idx, exact_idx[:m], strict=True)]))
+        entry["same_surface"] = float(np.mean(surface == exact_surface[:m]))
+        entry["max_abs_mu_diff"] = float(np.max(np.abs(mu - exact_mu[:m])))
+        extra = ""
+        if name == "hnsw":
+            entry["n_components"] = int(clf.backend_.n_components_)
+            extra = f" (approximate, graph on p={entry['n_components']})"
+        if name == "pca":
+            entry["n_components"] = int(clf.backend_.n_components_)
+            entry["fallbacks"] = int(clf.backend_.n_fallbacks)
+            extra = f" p={entry['n_components']}"
+        out["backends"][name] = entry
+        log(f"  {name:8s} fit {entry['fit_s']:6.2f} s | single median {fmt(entry['single']['median_s'])}"
+            f" (p10 {fmt(entry['single']['p10_s'])}) | batch {fmt(entry['batch']['per_query_s'])}/query"
+            f" | recall {entry['recall_at_10']:.4f} same surface {entry['same_surface']:.4f}{extra}")
+        del clf
+    if scale == 1:
+        out["baselines"] = baselines(X, y, Q, q_single, args)
+    res["scales"][str(scale)] = out
+
+
+def baselines(X: np.ndarray, y: np.ndarray, Q: np.ndarray, q_single: np.ndarray,
+              args: argparse.Namespace) -> dict[str, Any]:
+    from sklearn.neighbors import KNeighborsRegressor
+    from statsmodels.nonparametric.kernel_regression import KernelReg
+
+    X2 = X.reshape(len(X), -1)
+    mu = np.array([0.1, 0.5, 0.9])[y]
+    base: dict[str, Any] = {}
+
+    heap = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend="heap").fit(X, y)
+    hq = q_single[: args.heap_queries]
+    base["heap"] = single_latency(heap.predict_mu, hq)
+    log(f"  heap reference (Algorithm 4, {len(hq)} queries): median {fmt(base['heap']['median_s'])}")
+
+    skl = KNeighborsRegressor(n_neighbors=K).fit(X2, mu)
+    base["sklearn_knn"] = {
+        "single": single_latency(lambda q: skl.predict(q.reshape(len(q), -1)), q_single),
+        "batch": batched(lambda q: skl.predict(q.reshape(len(q), -1)), Q),
+        "algorithm": str(skl._fit_method),
+    }
+    log(f"  sklearn KNeighborsRegressor ({base['sklearn_knn']['algorithm']}): single median "
+        f"{fmt(base['sklearn_knn']['single']['median_s'])} | batch "
+        f"{fmt(base['sklearn_knn']['batch']['per_query_s'])}/query")
+
+    frac = 10
+    sub = slice(None, None, frac)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kr = KernelReg(endog=mu[sub], exog=X2[sub].astype(np.float64), var_type="c" * X2.shape[1],
+                       reg_type="lc", bw=[SIGMA] * X2.shape[1])
+        kq = q_single[: args.kernelreg_queries].reshape(-1, X2.shape[1]).astype(np.float64)
+        kr.fit(kq[:1])
+        t = time.perf_counter()
+        kr.fit(kq)
+        per = (time.perf_counter() - t) / len(kq)
+    ours_all = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=None).fit(X[sub], y[sub])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check = kr.fit(kq)[0]
+    agree = float(np.max(np.abs(ours_all.predict_mu(kq) - check) / np.abs(check)))
+    base["kernelreg"] = {
+        "measured_per_query_s": per, "measured_n_train": int(len(X2[sub])), "queries": len(kq),
+        "extrapolated_per_query_s": per * frac, "extrapolated_to_n_train": int(len(X2)),
+        "max_rel_diff_vs_ours_all_points": agree,
+    }
+    log(f"  statsmodels KernelReg (all points) on {len(X2[sub]):,} windows: {fmt(per)}/query; "
+        f"EXTRAPOLATED x{frac} to {len(X2):,}: {fmt(per * frac)}/query (ours all-points agrees to {agree:.1e})")
+    return base
+
+
+def summary(res: dict[str, Any]) -> None:
+    s1 = res["scales"]["1"]
+    base = s1["baselines"]
+    heap = base["heap"]["median_s"]
+    print("\n=== thesis-sized set (36,046 x 150), K = 10: ratios (higher = faster) ===")
+    print(f"{'method':28s} {'single':>12s} {'batched/q':>12s} {'vs heap':>9s} {'vs thesis':>10s} {'vs sklearn':>10s}")
+    sk_single = base["sklearn_knn"]["single"]["median_s"]
+    sk_batch = base["sklearn_knn"]["batch"]["per_query_s"]
+    for name, e in s1["backends"].items():
+        single, batch = e["single"]["median_s"], e["batch"]["per_query_s"]
+        print(f"NW {name:25s} {fmt(single)} {fmt(batch)} {heap / single:9.0f} "
+              f"{THESIS_S_PER_QUERY / single:10.0f} {sk_single / single:10.1f}")
+    print(f"{'heap reference (Alg. 4)':28s} {fmt(heap)} {'':>12s} {1:9.0f} {THESIS_S_PER_QUERY / heap:10.1f}")
+    print(f"{'sklearn KNeighborsRegressor':28s} {fmt(sk_single)} {fmt(sk_batch)} {heap / sk_single:9.0f}")
+    kr = base["kernelreg"]["extrapolated_per_query_s"]
+    print(f"{'KernelReg (EXTRAPOLATED)':28s} {fmt(kr)} {'':>12s} {heap / kr:9.2f}")
+    print(f"thesis (Sec. 5.4): {THESIS_S_PER_QUERY * 1e3:.0f} ms per query")
+    print("goals: single <= 1 ms, batched <= 0.1 ms per query")
+    if len(res["scales"]) > 1:
+        print("\n=== growth (median single / batched per query) ===")
+        for sc, e in res["scales"].items():
+            row = ", ".join(f"{n} {b['single']['median_s'] * 1e3:.2f}/{b['batch']['per_query_s'] * 1e3:.3f} ms"
+                            + (f" recall {b['recall_at_10']:.3f}" if n == "hnsw" else "")
+                            for n, b in e["backends"].items())
+            print(f"{sc:>4s}x n={e['n_train']:>9,}: {row}")
+
+
+def figure(res: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s1 = res["scales"]["1"]
+    base = s1["baselines"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 5))
+    names, single, batch = [], [], []
+    for n, e in s1["backends"].items():
+        names.append(f"NW {n}")
+        single.append(e["single"]["median_s"])
+        batch.append(e["batch"]["per_query_s"])
+    names += ["sklearn KNN", "heap (Alg. 4)", "KernelReg\n(extrapolated)", "thesis"]
+    single += [base["sklearn_knn"]["single"]["median_s"], base["heap"]["median_s"],
+               base["kernelreg"]["extrapolated_per_query_s"], THESIS_S_PER_QUERY]
+    batch += [base["sklearn_knn"]["batch"]["per_query_s"], np.nan, np.nan, np.nan]
+    x = np.arange(len(names))
+    ax1.bar(x - 0.2, np.array(single) * 1e3, 0.4, label="single query (median)")
+    ax1.bar(x + 0.2, np.array(batch) * 1e3, 0.4, label="batched, per query")
+    ax1.axhline(1.0, color="r", ls="--", lw=0.8, label="goal single 1 ms")
+    ax1.axhline(0.1, color="m", ls=":", lw=0.8, label="goal batched 0.1 ms")
+    ax1.set_yscale("log")
+    ax1.set_xticks(x, names, rotation=35, ha="right", fontsize=8)
+    ax1.set_ylabel("ms per query")
+    ax1.set_title(f"K = 10 query cost, {s1['n_train']:,} windows x 150")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3, axis="y")
+    for name in sorted({b for e in res["scales"].values() for b in e["backends"]}):
+        pts = [(e["n_train"], e["backends"][name]) for e in res["scales"].values() if name in e["backends"]]
+        n = [p[0] for p in pts]
+        ax2.plot(n, [p[1]["single"]["median_s"] * 1e3 for p in pts], "o-", label=f"{name} single")
+        ax2.plot(n, [p[1]["batch"]["per_query_s"] * 1e3 for p in pts], "s--", label=f"{name} batched")
+    ax2.set_xscale("log")
+    ax2.set_yscale("log")
+    ax2.set_xlabel("training windows")
+    ax2.set_ylabel("ms per query")
+    ax2.set_title("growth with the training set (hnsw approximate)")
+    ax2.legend(fontsize=7, ncol=2)
+    ax2.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scales", default="1,10", help="training-set multiples of 36,046 (default 1,10)")
+    p.add_argument("--single", type=int, default=200, help="queries for single-query latency at 1x")
+    p.add_argument("--heap-queries", type=int, default=3)
+    p.add_argument("--kernelreg-queries", type=int, default=5)
+    p.add_argument("--hnsw-max-scale", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("bench_out"))
+    args = p.parse_args(argv)
+    scales = [int(s) for s in args.scales.split(",")]
+    if scales[0] != 1:
+        scales = [1, *scales]
+    res: dict[str, Any] = {"python": sys.version.split()[0], "sigma": SIGMA, "k": K, "scales": {}}
+    t0 = time.perf_counter()
+    for sc in scales:
+        run_scale(sc, args, res)
+    res["total_s"] = time.perf_counter() - t0
+    summary(res)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_nw.json").write_text(json.dumps(res, indent=2) + "\n")
+    figure(res, args.out / "bench_nw.png")
+    log(f"total {res['total_s']:.0f} s; wrote {args.out / 'bench_nw.json'} and {args.out / 'bench_nw.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,596 @@
+"""The Markdown report of an evaluation, with PNG figures, side by side with the thesis.
+
+:func:`write_report` turns a ``results.json`` document (built from prediction
+arrays by :func:`roadsurface.evaluation.results.build_results`) and, for the
+Appendix B plots, the evaluated runs into ``DIR/report.md`` and
+``DIR/figures/*.png``:
+
+* Table 5.9 (accuracy per test run) and Table 5.10 (accuracy, training time,
+  storage, prediction time) with the thesis's figures beside ours;
+* ``accuracy_per_run.png`` - per-run accuracy, ours against the thesis;
+* ``costs.png`` - training time, storage and prediction time against the thesis;
+* ``confusion_<model>.png`` - one confusion matrix per model;
+* ``pie_<model>_<run>.png`` - the predicted surfaces of each test run and
+  model, as Figures 5.5-5.16 (LSTM) and 5.17-5.28 (Nadaraya-Watson);
+* ``measurements_<run>.png`` - the 15 channels of each test run against time
+  (Appendix B, drawn by :func:`roadsurface.data.plots.plot_run`);
+* a closing note: each model's overall figures, and for every run where a
+  model falls short of the thesis, how its errors fall and what the run has
+  that training lacked.
+
+Figures are drawn with matplotlib's Agg backend; every file is written to a
+temporary name and renamed into place.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
+
+from .._io import OutputExistsError, write_text  # noqa: E402
+from ..data.runs import Run  # noqa: E402
+from ..data.surfaces import SURFACE_NAMES  # noqa: E402
+from .machine import describe  # noqa: E402
+from .metrics import DRASTICALLY_DIFFERENT_MANEUVERS  # noqa: E402
+from .reference import KB, MANEUVER_TITLES  # noqa: E402
+
+REPORT_FILE = "report.md"
+FIGURES_DIR = "figures"
+SURFACE_COLOURS = {"ice": "#9ecae1", "wet": "#3182bd", "dry": "#d8b365", "none": "#bdbdbd"}
+THESIS_COLOUR = "#636363"
+PlotRun = Callable[[Run, Path], Any]
+
+
+@dataclass
+class ReportFiles:
+    """What :func:`write_report` wrote."""
+
+    report: Path
+    figures: list[Path] = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------- formatting
+
+
+def model_label(name: str, doc: Mapping[str, Any] | None = None) -> str:
+    """Human name of a model key, with its Nadaraya-Watson hyper-parameters when known.
+
+    Example
+    -------
+    >>> model_label("nadaraya_watson", {"hyperparameters": {"bandwidth": 0.505, "n_neighbors": 10}})
+    'Nadaraya-Watson (sigma=0.505, K=10)'
+    """
+    hp = dict((doc or {}).get("hyperparameters") or {})
+    if name.startswith("lstm"):
+        preset = hp.get("preset")
+        return "LSTM network" + (f" ({preset} preset)" if preset else "")
+    if name.startswith("nadaraya_watson") or name.startswith("nw"):
+        base = "Nadaraya-Watson re-tuned" if name.endswith("tuned") else "Nadaraya-Watson"
+        if "bandwidth" in hp and "n_neighbors" in hp:
+            return f"{base} (sigma={hp['bandwidth']:.4g}, K={hp['n_neighbors']})"
+        return base
+    return name
+
+
+def fmt_pct(x: float | None) -> str:
+    """``0.9014 -> '90.14 %'``; ``None -> '-'``."""
+    return "-" if x is None else f"{100.0 * x:.2f} %"
+
+
+def fmt_seconds(x: float | None) -> str:
+    """Seconds with three significant digits: ``0.000544 s``, ``12.3 s``; ``None -> '-'``."""
+    if x is None:
+        return "-"
+    if x == 0:
+        return "0 s"
+    return f"{x:.3g} s"
+
+
+def fmt_duration(x: float | None) -> str:
+    """A training time as the thesis writes it: ``1 h 39 min 18 s`` (and seconds).
+
+    Example
+    -------
+    >>> fmt_duration(5958)
+    '1 h 39 min 18 s'
+    """
+    if x is None:
+        return "-"
+    if x < 60:
+        return fmt_seconds(x)
+    total = int(round(x))
+    h, rem = divmod(total, 3600)
+    m, s = divmod(rem, 60)
+    return (f"{h} h " if h else "") + f"{m} min {s} s"
+
+
+def fmt_kb(n: int | None) -> str:
+    """Bytes as KB (1 KB = 1024 bytes, our reading of the thesis)."""
+    return "-" if n is None else f"{n / KB:,.0f} KB"
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _save_png(fig: Any, path: Path) -> Path:
+    """Save a matplotlib figure to ``path`` through a temporary file in the same folder."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _atomic_plot(path: Path, draw: Callable[[Path], Any]) -> Path:
+    """Call ``draw(tmp_png)`` on a fresh path in a temporary folder beside ``path``; rename onto ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", dir=path.parent))
+    tmp = tmp_dir / path.name
+    try:
+        draw(tmp)
+        os.replace(tmp, path)
+    finally:
+        plt.close("all")
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+    return path
+
+
+def plot_pie(run: Mapping[str, Any], name: str, label: str, path: Path) -> Path:
+    """Pie chart of the surfaces predicted for one run by one model (Figures 5.5-5.28)."""
+    m = run["models"][name]
+    counts = {k: int(v) for k, v in m["predicted"].items() if int(v) > 0}
+    fig, ax = plt.subplots(figsize=(5.0, 4.2))
+    keys = [k for k in (*SURFACE_NAMES, "none") if k in counts]
+    vals = [counts[k] for k in keys]
+    names = [("no estimate" if k == "none" else k.capitalize()) for k in keys]
+    ax.pie(
+        vals, labels=[f"{n}: {v}" for n, v in zip(names, vals, strict=True)],
+        colors=[SURFACE_COLOURS[k] for k in keys], autopct="%1.1f%%", startangle=90, counterclock=False,
+        wedgeprops={"edgecolor": "white"},
+    )
+    ax.axis("equal")
+    fig_no = m.get("thesis_figure")
+    head = f"Figure {fig_no} (ours): " if fig_no else ""
+    ax.set_title(f"{head}{label}\n{run['title']}", fontsize=10)
+    line = f"ours {fmt_pct(m['accuracy'])} of {run['queries']} queries"
+    if m.get("thesis_accuracy") is not None:
+        line += f"  |  thesis {fmt_pct(m['thesis_accuracy'])}"
+    fig.text(0.5, 0.02, line, ha="center", fontsize=9)
+    return _save_png(fig, path)
+
+
+def plot_confusion(matrix: Sequence[Sequence[int]], label: str, path: Path) -> Path:
+    """Confusion matrix (rows true surface, columns predicted) with counts and row shares."""
+    cm = np.asarray(matrix, dtype=float)
+    cols = list(SURFACE_NAMES)
+    if cm.shape[1] > len(SURFACE_NAMES) and cm[:, len(SURFACE_NAMES):].sum() == 0:
+        cm = cm[:, : len(SURFACE_NAMES)]
+    else:
+        cols = [*SURFACE_NAMES, "none"]
+    rows = cm.sum(axis=1, keepdims=True)
+    share = np.divide(cm, rows, out=np.zeros_like(cm), where=rows > 0)
+    fig, ax = plt.subplots(figsize=(4.8, 4.0))
+    ax.imshow(share, cmap="Blues", vmin=0.0, vmax=1.0)
+    for i in range(cm.shape[0]):
+        for j in range(cm.shape[1]):
+            ax.text(j, i, f"{int(cm[i, j])}\n{100 * share[i, j]:.1f}%", ha="center", va="center",
+                    color="white" if share[i, j] > 0.6 else "black", fontsize=9)
+    ax.set_xticks(range(len(cols)), [c.capitalize() for c in cols])
+    ax.set_yticks(range(len(SURFACE_NAMES)), [c.capitalize() for c in SURFACE_NAMES])
+    ax.set_xlabel("predicted surface")
+    ax.set_ylabel("true surface")
+    ax.set_title(f"{label}\nall test queries", fontsize=10)
+    return _save_png(fig, path)
+
+
+def plot_accuracy_bars(results: Mapping[str, Any], path: Path) -> Path:
+    """Per-run accuracy of every model against the thesis's LSTM and Nadaraya-Watson."""
+    runs = results["runs"]
+    names = list(results["summary"])
+    series: list[tuple[str, list[float], str, str | None]] = []  # label, values, colour, hatch
+    palette = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e"]
+    for k, name in enumerate(names):
+        vals = [100.0 * r["models"][name]["accuracy"] for r in runs]
+        series.append((f"{model_label(name, results['models'][name])} (ours)", vals, palette[k % len(palette)], None))
+    for tkey, thesis_hatch in (("lstm", "//"), ("nadaraya_watson", "xx")):
+        src = next((n for n in names if results["models"][n].get("thesis_model") == tkey), None)
+        if src is None:
+            continue
+        vals = [r["models"][src]["thesis_accuracy"] for r in runs]
+        if any(v is not None for v in vals):
+            title = "LSTM" if tkey == "lstm" else "Nadaraya-Watson"
+            series.append((f"thesis {title}", [np.nan if v is None else 100.0 * v for v in vals], "white", thesis_hatch))
+    n, m = len(runs), len(series)
+    height = 0.8 / max(m, 1)
+    fig, ax = plt.subplots(figsize=(9.0, 1.0 + 0.55 * n * max(1.0, m / 3)))
+    y = np.arange(n)
+    for k, (lab, vals, colour, hatch) in enumerate(series):
+        ax.barh(y + (k - (m - 1) / 2) * height, vals, height=height, label=lab, color=colour,
+                hatch=hatch, edgecolor=THESIS_COLOUR if hatch else colour)
+    ax.set_yticks(y, [r["title"] for r in runs])
+    ax.invert_yaxis()
+    ax.set_xlim(0, 100)
+    ax.set_xlabel("accuracy (%)")
+    ax.set_title("Accuracy per test run: ours against the thesis (Table 5.9)")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08 - 0.6 / max(n, 1)), ncol=2, fontsize=8, frameon=False)
+    ax.grid(axis="x", alpha=0.3)
+    return _save_png(fig, path)
+
+
+def _short_label(name: str) -> str:
+    if name.startswith("lstm"):
+        return "LSTM"
+    if name.startswith("nadaraya_watson") or name.startswith("nw"):
+        return "NW re-tuned" if name.endswith("tuned") else "NW"
+    return name
+
+
+def plot_costs(results: Mapping[str, Any], path: Path) -> Path:
+    """Training time, storage and mean prediction time per model against the thesis (log scale).
+
+    A zero (the thesis's Nadaraya-Watson training time) has no bar on a log
+    axis; it is written as "0" at the foot of its place.
+    """
+    names = list(results["summary"])
+    metrics = (("train_seconds", "training time (s)", 1.0), ("storage_bytes", "storage (KB)", 1.0 / KB),
+               ("mean_predict_seconds", "mean prediction time per query (s)", 1.0))
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.8))
+    for ax, (key, title, scale) in zip(axes, metrics, strict=True):
+        x = np.arange(len(names))
+        for off, who, style in ((-0.2, "ours", {"color": "#1b9e77"}),
+                                (0.2, "thesis", {"color": "white", "hatch": "//", "edgecolor": THESIS_COLOUR})):
+            vals = []
+            for name in names:
+                s = results["summary"][name]
+                v = s[key] if who == "ours" else (s.get("thesis") or {}).get(key)
+                vals.append(np.nan if v is None else float(v) * scale)
+            arr = np.asarray(vals, dtype=float)
+            pos = np.where(arr > 0, arr, np.nan)
+            ax.bar(x + off, pos, width=0.4, label=who, **style)
+            for xi, v in zip(x + off, arr, strict=True):
+                if np.isfinite(v):
+                    ax.annotate("0" if v <= 0 else f"{v:.3g}", (xi, v if v > 0 else 0.0),
+                                xycoords=("data", "data") if v > 0 else ("data", "axes fraction"),
+                                ha="center", va="bottom", fontsize=7)
+        ax.set_yscale("log")
+        ax.set_xticks(x, [_short_label(n) for n in names], fontsize=9)
+        ax.set_title(title, fontsize=10)
+        ax.grid(axis="y", alpha=0.3, which="major")
+    axes[0].legend(fontsize=8, loc="upper right")
+    fig.suptitle("Table 5.10: costs, ours against the thesis")
+    fig.tight_layout()
+    return _save_png(fig, path)
+
+
+# ----------------------------------------------------------------------------- text
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _acc_cell(correct: int | None, queries: int | None, acc: float | None) -> str:
+    if acc is None:
+        return "-"
+    if correct is None or queries is None:
+        return fmt_pct(acc)
+    return f"{correct}/{queries} = {fmt_pct(acc)}"
+
+
+def table_5_9(results: Mapping[str, Any]) -> str:
+    """Table 5.9 in Markdown: per-run accuracy, ours and the thesis's, for every model."""
+    names = list(results["summary"])
+    header = ["Test simulation", "Queries (thesis)"]
+    for name in names:
+        lab = model_label(name, results["models"][name])
+        header.append(f"{lab}: ours")
+        if results["models"][name].get("thesis_model"):
+            header.append("thesis")
+    rows = []
+    for r in results["runs"]:
+        th = r.get("thesis")
+        q = f"{r['queries']}" + (f" ({th['queries']})" if th else "")
+        row = [r["title"], q]
+        for name in names:
+            m = r["models"][name]
+            row.append(_acc_cell(m["correct"], r["queries"], m["accuracy"]))
+            if results["models"][name].get("thesis_model"):
+                row.append(_acc_cell(m["thesis_correct"], th["queries"] if th else None, m["thesis_accuracy"]))
+        rows.append(row)
+    total = ["**All runs**", str(sum(r["queries"] for r in results["runs"]))]
+    for name in names:
+        s = results["summary"][name]
+        total.append(f"**{_acc_cell(s['correct'], s['queries'], s['accuracy'])}**")
+        if results["models"][name].get("thesis_model"):
+            t = s.get("thesis_same_runs")
+            total.append(_acc_cell(t["correct"], t["queries"], t["accuracy"]) if t else "-")
+    rows.append(total)
+    return _table(header, rows)
+
+
+def table_5_10(results: Mapping[str, Any]) -> str:
+    """Table 5.10 in Markdown: overall accuracy and costs, ours and the thesis's."""
+    names = list(results["summary"])
+    header = ["Feature"]
+    for name in names:
+        header += [f"{model_label(name, results['models'][name])}: ours", "thesis"]
+    excl = " and ".join(MANEUVER_TITLES[m] for m in DRASTICALLY_DIFFERENT_MANEUVERS)
+
+    def row(title: str, ours: Callable[[dict[str, Any]], str], theirs: Callable[[dict[str, Any]], str]) -> list[str]:
+        out = [title]
+        for name in names:
+            s = results["summary"][name]
+            t = s.get("thesis")
+            out += [ours(s), theirs(t) if t else "-"]
+        return out
+
+    rows = [
+        row("Accuracy", lambda s: _acc_cell(s["correct"], s["queries"], s["accuracy"]),
+            lambda t: _acc_cell(t["correct"], t["queries"], t["accuracy"])),
+        row(f"Accuracy without {excl}",
+            lambda s: _acc_cell(s["correct_excluding"], s["queries_excluding"], s["accuracy_excluding"]),
+            lambda t: _acc_cell(t["correct_excluding"], t["queries_excluding"], t["accuracy_excluding"])),
+        row("Training time", lambda s: fmt_duration(s["train_seconds"]), lambda t: fmt_duration(t["train_seconds"])),
+        row("Required storage (saved model folder)", lambda s: fmt_kb(s["storage_bytes"]),
+            lambda t: fmt_kb(t["storage_bytes"])),
+        row("Average prediction time per query, one query at a time",
+            lambda s: fmt_seconds(s["mean_predict_seconds"]) + (f" ({s['timed_queries']} timed)" if s["timed_queries"] != s["queries"] else ""),
+            lambda t: fmt_seconds(t["mean_predict_seconds"])),
+        row("Average prediction time per query, batched", lambda s: fmt_seconds(s["mean_predict_seconds_batched"]),
+            lambda t: "-"),
+    ]
+    return _table(header, rows)
+
+
+def _training_coverage(results: Mapping[str, Any]) -> dict[str, Any]:
+    cov = results.get("config", {}).get("training_coverage")
+    return dict(cov) if isinstance(cov, dict) else {}
+
+
+def shortfall_notes(results: Mapping[str, Any]) -> list[str]:
+    """One Markdown bullet per (model, run) that falls short of the thesis, with what explains it.
+
+    The explanation is read off the results: where the errors went (which
+    surface the wrong queries were given), whether the run's maneuver is in
+    the training runs at all and whether its target speed lies inside the
+    trained speed range of that maneuver; and a remedy that follows from it.
+    """
+    coverage = _training_coverage(results)
+    notes = []
+    for name, mdoc in results["models"].items():
+        if not mdoc.get("thesis_model"):
+            continue
+        label = model_label(name, mdoc)
+        for r in results["runs"]:
+            m = r["models"][name]
+            if m["thesis_accuracy"] is None or m["accuracy"] >= m["thesis_accuracy"] - 1e-12:
+                continue
+            wrong = {k: v for k, v in m["predicted"].items() if k != r["surface"] and v > 0}
+            n_wrong = r["queries"] - m["correct"]
+            where = ", ".join(f"{v} as {k}" for k, v in sorted(wrong.items(), key=lambda kv: -kv[1]))
+            why: list[str] = []
+            fix: list[str] = []
+            cov = coverage.get(r["maneuver"] or "")
+            if coverage and cov is None:
+                why.append("its maneuver is not among the training runs")
+                fix.append(f"add {MANEUVER_TITLES.get(r['maneuver'], r['maneuver'])} runs (or maneuvers with the same throttle/brake/steer inputs) to training")
+            elif cov and r["target_speed_kmh"] is not None:
+                lo, hi = cov["speed_kmh"]
+                if not (lo <= r["target_speed_kmh"] <= hi):
+                    why.append(f"its target speed {r['target_speed_kmh']:g} km/h is outside the trained {lo:g}-{hi:g} km/h")
+                    fix.append("add training runs at neighbouring speeds")
+                if r["surface"] and r["surface"] not in cov.get("surfaces", []):
+                    why.append(f"this maneuver was never trained on {r['surface']}")
+            if name.startswith("lstm") and mdoc.get("hyperparameters", {}).get("preset") == "fast":
+                fix.append("train the `thesis` preset (100 epochs)")
+            if name.startswith("nadaraya_watson") and not name.endswith("tuned"):
+                fix.append("re-tune sigma and K on validation runs (see the re-tuned variant)")
+            text = (
+                f"- **{label}**, {r['title']}: {fmt_pct(m['accuracy'])} against the thesis's "
+                f"{fmt_pct(m['thesis_accuracy'])}; {n_wrong} wrong ({where or 'no estimate'})"
+            )
+            if why:
+                text += "; " + "; ".join(why)
+            if fix:
+                text += ". Would help: " + "; ".join(fix)
+            notes.append(text + ".")
+    return notes
+
+
+def closing_note(results: Mapping[str, Any]) -> str:
+    """The closing note: each model's overall accuracy and costs, and where it falls short."""
+    lines = []
+    for name, s in results["summary"].items():
+        t = s.get("thesis")
+        line = (
+            f"- **{model_label(name, results['models'][name])}**: accuracy {fmt_pct(s['accuracy'])} "
+            f"({s['correct']}/{s['queries']}), training {fmt_duration(s['train_seconds'])}, "
+            f"storage {fmt_kb(s['storage_bytes'])}, mean prediction time {fmt_seconds(s['mean_predict_seconds'])} "
+            f"per query ({fmt_seconds(s['mean_predict_seconds_batched'])} batched)"
+        )
+        same = s.get("thesis_same_runs")
+        if same and not same["all_thesis_runs"]:
+            verdict = "matches or beats" if (s["accuracy"] or 0.0) >= same["accuracy"] - 5e-5 else "falls short of"
+            line += (f"; {verdict} the thesis's {fmt_pct(same['accuracy'])} on the same {same['runs']} test runs "
+                     f"(thesis on all 12: {fmt_pct(t['accuracy']) if t else '-'})")
+        elif t:
+            verdict = "matches or beats" if (s["accuracy"] or 0.0) >= t["accuracy"] - 5e-5 else "falls short of"
+            line += f"; {verdict} the thesis's {fmt_pct(t['accuracy'])}"
+        lines.append(line + ".")
+    if results.get("config", {}).get("quick"):
+        lines += ["", "This was a `--quick` smoke run (a reduced catalog, short training runs, a small LSTM "
+                  "for 2 epochs): its accuracies check that the pipeline works, not the thesis. "
+                  "Run `roadsurface reproduce` without `--quick` for the comparison."]
+    notes = shortfall_notes(results)
+    if notes:
+        lines += ["", "Runs where a model falls short of the thesis:", "", *notes]
+    else:
+        lines += ["", "No model falls short of the thesis on any test run."]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def _default_plot_run() -> PlotRun:
+    from ..data.plots import plot_run
+
+    return plot_run
+
+
+def _call_plot_run(plot_run: PlotRun, run: Run, path: Path) -> None:
+    plot_run(run, path)
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def write_report(
+    out_dir: str | Path,
+    results: Mapping[str, Any],
+    runs: Mapping[str, Run] | None = None,
+    force: bool = False,
+    progress: bool = True,
+    plot_run: PlotRun | None = None,
+) -> ReportFiles:
+    """Write ``report.md`` and ``figures/*.png`` into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder.
+    results : mapping
+        A ``results.json`` document.
+    runs : mapping run_id -> Run, optional
+        The evaluated runs, for the Appendix B measurement plots (left out when None).
+    force : bool
+        Replace an existing ``report.md``.
+    progress : bool
+        Show a Rich progress bar over the figures.
+    plot_run : callable, optional
+        ``plot_run(run, path)`` drawing one run's channels (default
+        :func:`roadsurface.data.plots.plot_run`).
+
+    Returns
+    -------
+    ReportFiles
+        The report and every figure written.
+    """
+    out = Path(out_dir)
+    report_path = out / REPORT_FILE
+    if report_path.exists() and not force:
+        raise OutputExistsError(f"{report_path} exists; pass --force (force=True) to overwrite it")
+    figs = out / FIGURES_DIR
+    names = list(results["summary"])
+    run_list = list(results["runs"])
+    draw_runs = [r for r in run_list if runs is not None and r["run_id"] in runs]
+    if runs is not None and draw_runs and plot_run is None:
+        plot_run = _default_plot_run()
+    jobs: list[tuple[str, Callable[[], Path]]] = [
+        ("accuracy per run", partial(plot_accuracy_bars, results, figs / "accuracy_per_run.png")),
+        ("costs", partial(plot_costs, results, figs / "costs.png")),
+    ]
+    for name in names:
+        lab = model_label(name, results["models"][name])
+        jobs.append((f"confusion {name}", partial(
+            plot_confusion, results["summary"][name]["confusion_matrix"], lab, figs / f"confusion_{_safe(name)}.png")))
+        for r in run_list:
+            jobs.append((f"pie {name} {r['run_id']}", partial(
+                plot_pie, r, name, lab, figs / f"pie_{_safe(name)}_{_safe(r['run_id'])}.png")))
+    if runs is not None and plot_run is not None:
+        for r in draw_runs:
+            draw = partial(_call_plot_run, plot_run, runs[r["run_id"]])
+            jobs.append((f"measurements {r['run_id']}", partial(
+                _atomic_plot, figs / f"measurements_{_safe(r['run_id'])}.png", draw)))
+
+    written: list[Path] = []
+    with Progress(TextColumn("[bold]report[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), disable=not progress, transient=False) as bar:
+        task = bar.add_task("figures", total=len(jobs))
+        for desc, job in jobs:
+            bar.update(task, description=desc)
+            written.append(job())
+            bar.advance(task)
+    text = render_markdown(results, draw_runs)
+    write_text(report_path, text, force=True)
+    return ReportFiles(report=report_path, figures=written)
+
+
+def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The report's Markdown text; figure links point into ``figures/``."""
+    names = list(results["summary"])
+    cfg = results.get("config", {})
+    lines = [
+        "# Road surface classification: reproduction of the thesis's Chapter 5",
+        "",
+        f"Made {results['created_utc']} by roadsurface {results['software_version']}.",
+        "",
+        f"- Machine (all our timings): {describe(results['machine'])}",
+        f"- Thesis's machine: {results.get('thesis_hardware', 'Intel Xeon, 2 cores at 2.20 GHz, 13 GB RAM')}",
+    ]
+    for key in ("command", "preset", "quick", "seed", "catalog", "catalog_sha256", "simulator_version",
+                "run_cache", "normalisation", "window", "n_train_runs", "n_val_runs", "n_test_runs",
+                "n_train_windows", "n_val_windows", "n_test_windows", "latency_sample"):
+        if key in cfg and cfg[key] is not None:
+            lines.append(f"- {key.replace('_', ' ')}: `{cfg[key]}`")
+    if results.get("timings"):
+        stages = {k: v for k, v in results["timings"].items() if k not in ("total", "report")}
+        lines.append("- Wall time per stage: " + ", ".join(f"{k} {fmt_duration(v)}" for k, v in stages.items())
+                     + " (the report's own stage and the final total are in results.json)")
+    if results.get("failures"):
+        lines += ["", "**Simulations that failed (left out):**", ""]
+        lines += [f"- `{k}`: {v}" for k, v in results["failures"].items()]
+    lines += [
+        "", "## Table 5.9: accuracy per test run", "",
+        "Each cell is correct queries / queries. A query is one 10-sample window "
+        "(1 s at 10 Hz); a run of N samples gives N - 9 queries.", "",
+        table_5_9(results), "",
+        "![Accuracy per run](figures/accuracy_per_run.png)", "",
+        "## Table 5.10: comparison of methods", "",
+        table_5_10(results), "",
+        "Training time is the wall time of `fit` in this process. Storage is the size of the saved "
+        "model folder (1 KB = 1024 bytes; the thesis saved Nadaraya-Watson's training set as CSV and "
+        "the LSTM as a Keras file). The single-query time answers each test query on its own, as the "
+        "thesis timed it; the batched time is one call over all queries divided by their number.", "",
+        "![Costs](figures/costs.png)", "",
+        "## Confusion matrices", "",
+    ]
+    for name in names:
+        lines += [f"![{model_label(name, results['models'][name])}](figures/confusion_{_safe(name)}.png)", ""]
+    lines += ["## Predicted surfaces per test run (Figures 5.5-5.28)", ""]
+    for name in names:
+        lines += [f"### {model_label(name, results['models'][name])}", ""]
+        for r in results["runs"]:
+            m = r["models"][name]
+            cap = (f"Figure {m['thesis_figure']}: " if m.get("thesis_figure") else "") + r["title"]
+            lines += [f"![{cap}](figures/pie_{_safe(name)}_{_safe(r['run_id'])}.png)", ""]
+    if measured_runs:
+        lines += ["## Appendix B: measurement data of the test runs", ""]
+        for r in measured_runs:
+            th = r.get("thesis")
+            cap = (f"Figure {th['appendix_figure']}: " if th else "") + f"measurement data for {r['title']}"
+            lines += [f"![{cap}](figures/measurements_{_safe(r['run_id'])}.png)", ""]
+    lines += ["## Closing note", "", closing_note(results), ""]
+    return "\n".join(lines)

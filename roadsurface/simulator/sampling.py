@@ -1,0 +1,70 @@
+"""Output sampling: 1 kHz simulation to 10 Hz channels without aliasing.
+
+Each output sample at ``t_k = k T`` (``T = 0.1`` s) is the weighted mean of
+the simulated values over ``(t_k - T, t_k + T)`` with a triangular (Bartlett)
+weight ``1 - |t - t_k| / T``: a zero-phase low-pass filter (no delay between
+channels and ground truth) followed by decimation. Its response is
+``sinc^2(f T)``: -3 dB at 4.4 Hz, 0.41 at the 5 Hz Nyquist frequency, zero
+at 10 Hz and every multiple, and below 0.05 (-26 dB) beyond 1.5 times the
+sample rate, so vibrations above the Nyquist frequency do not fold back into
+the 10 Hz data. The first sample (t = 0) uses the half-window that exists;
+the simulation runs one period past the last sample so the last one is
+complete. Computed on line with two accumulators, so no 1 kHz history is
+stored.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class TriangleDecimator:
+    """Accumulates ``(n_runs, n_quantities)`` values each step into ``n_samples`` triangular-window means.
+
+    Parameters
+    ----------
+    n_runs, n_samples, n_quantities : int
+        Output shape ``(n_runs, n_samples, n_quantities)``.
+    steps_per_sample : int
+        Simulation steps per output period (100 for 1 ms steps and 10 Hz).
+
+    Examples
+    --------
+    >>> d = TriangleDecimator(1, 3, 1, 10)
+    >>> for i in range(30):
+    ...     d.add(i, np.array([[float(i)]]))
+    >>> d.result()[0, :, 0].round(6).tolist()
+    [3.0, 10.0, 20.0]
+    """
+
+    def __init__(self, n_runs: int, n_samples: int, n_quantities: int, steps_per_sample: int) -> None:
+        self.m = int(steps_per_sample)
+        self.n_samples = int(n_samples)
+        self.acc = np.zeros((n_runs, n_samples + 1, n_quantities))
+        self.wsum = np.zeros(n_samples + 1)
+
+    @property
+    def n_steps(self) -> int:
+        """Steps needed to complete every sample (one period past the last)."""
+        return self.n_samples * self.m
+
+    def add(self, i_step: int, values: FloatArray) -> None:
+        """Add the values of step ``i_step`` (time ``i_step * dt``)."""
+        k, r = divmod(i_step, self.m)
+        if k >= self.n_samples:
+            return
+        f = r / self.m
+        w0 = 1.0 - f
+        self.acc[:, k] += w0 * values
+        self.wsum[k] += w0
+        if f > 0.0:
+            self.acc[:, k + 1] += f * values
+            self.wsum[k + 1] += f
+
+    def result(self) -> FloatArray:
+        """The filtered samples, shape ``(n_runs, n_samples, n_quantities)``."""
+        w = np.where(self.wsum[: self.n_samples] > 0, self.wsum[: self.n_samples], 1.0)
+        return self.acc[:, : self.n_samples] / w[None, :, None]

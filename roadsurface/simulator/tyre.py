@@ -1,0 +1,597 @@
+"""Magic Formula tyre model, MF 5.2 ("MF-Tyre 5.2") form, vectorised over any array shape.
+
+Implements the steady-state Magic Formula of H. B. Pacejka, *Tire and Vehicle
+Dynamics*, 3rd ed., 2012, section 4.3.2, equations (4.E1)-(4.E78), in the MF 5.2
+variant (no inflation-pressure terms, no turn slip: all zeta_i = 1, cornering
+stiffness of the MF 5.2 form ``PKY1 Fz0' sin(2 atan(Fz / (PKY2 Fz0')))``, no
+speed-dependent friction decay: lambda*_mu = lambda'_mu = lambda_mu, eqs 4.E7-4.E8
+with LMUV = 0 and A_mu = 1). Equation numbers are cited next to the code.
+
+Axes and signs (ISO 8855, Pacejka 2012 ch. 4): x forward, y left, z up at the
+contact point.
+
+* ``kappa`` -- longitudinal slip ratio, ``kappa = (Omega r_e - V_cx) / |V_cx|``:
+  positive while driving (Fx > 0), -1 for a locked wheel moving forward.
+* ``alpha`` -- slip angle (rad), ``tan(alpha) = -V_cy / |V_cx|``: a positive
+  alpha gives a positive (leftward) side force, so the cornering stiffness is
+  positive. The aligning moment of a forward-rolling tyre is then negative for
+  a positive side force (the force acts a pneumatic trail behind the centre).
+* ``gamma`` -- camber (inclination) angle (rad), positive with the top of the
+  wheel leaning to the left (+y).
+* ``vx`` (optional) -- wheel-centre forward speed (m/s); only its sign is used:
+  rolling backwards reverses the pneumatic trail and residual torque
+  (sgn(V_cx) in eqs 4.E42 and 4.E47).
+
+Road friction: ``lambda_mu`` multiplies the file's LMUX and LMUY (the friction
+scaling factors lambda_mu_x = lambda_mu_y); :func:`friction_scale` turns a road
+friction coefficient into that factor. With LMUX = LMUY = 1 in the file, a road
+of ``mu_road`` gets ``lambda_mu = mu_road / PDY1``.
+
+Low-speed regularisation (slip definitions that stay finite at standstill,
+relaxation lengths) is the caller's job: :func:`relaxation_lengths` gives the
+MF 5.2 relaxation lengths for it.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib.resources import as_file, files
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from roadsurface.simulator.tir import TirFileError, TyreParams, read_tir
+
+__all__ = [
+    "DEFAULT_TIR",
+    "TirFileError",
+    "TyreParams",
+    "combined_slip_weights",
+    "cornering_stiffness",
+    "default_tyre",
+    "effective_rolling_radius",
+    "friction_scale",
+    "longitudinal_stiffness",
+    "peak_friction",
+    "read_tir",
+    "relaxation_lengths",
+    "rolling_resistance_moment",
+    "tyre_forces",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: File name of the shipped default tyre (roadsurface/simulator/data/).
+DEFAULT_TIR = "c_class_205_55R16.tir"
+
+#: Small numbers that keep the divisions of the MF finite (Pacejka 2012, "epsilon"
+#: in eqs 4.E18, 4.E26, 4.E39): for B = K / (C D + eps) with D = 0 at Fz = 0.
+_EPS_FORCE = 1e-6  # N
+_EPS_STIFFNESS = 1e-6  # N/rad
+_EPS_MU = 1e-12  # -, keeps B_t = ... / lambda_muy finite on a frictionless road (lambda_mu = 0)
+
+
+def default_tyre() -> TyreParams:
+    """The shipped 205/55 R16 MF 5.2 tyre (``roadsurface/simulator/data/c_class_205_55R16.tir``).
+
+    Example
+    -------
+    >>> p = default_tyre()
+    >>> p.fnomin
+    4000.0
+    """
+    resource = files("roadsurface.simulator") / "data" / DEFAULT_TIR
+    with as_file(resource) as path:
+        return read_tir(path)
+
+
+def _as_float(x: ArrayLike) -> FloatArray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _scalar_or_array(x: Any) -> Any:
+    """Python float for a scalar (cheap arithmetic), float array otherwise."""
+    if np.ndim(x) == 0:
+        return float(x)
+    return np.asarray(x, dtype=np.float64)
+
+
+# ---------------------------------------------------------------------------------------
+# Small building blocks. The model is evaluated every integration step for every wheel
+# of every run, so terms whose coefficients are zero (shifts of a symmetric tyre, camber
+# terms at zero camber) are skipped instead of multiplying whole arrays by zero; the
+# results are identical to evaluating the full expressions.
+# ---------------------------------------------------------------------------------------
+def _is_zero(x: Any) -> bool:
+    """True for a Python scalar equal to zero (an array is never treated as zero)."""
+    return isinstance(x, float | int) and x == 0.0
+
+
+def _abs(x: Any) -> Any:
+    """|x|, staying a Python float for a Python float (cheaper scalar arithmetic)."""
+    return abs(x) if isinstance(x, float | int) else np.abs(x)
+
+
+def _lin(c0: float, c1: float, dfz: Any) -> Any:
+    """c0 + c1 dfz (the MF's linear load dependence), a scalar when c1 == 0."""
+    return c0 if c1 == 0.0 else c0 + c1 * dfz
+
+
+def _quad(c0: float, c1: float, c2: float, dfz: Any) -> Any:
+    """c0 + c1 dfz + c2 dfz^2, a scalar when c1 == c2 == 0."""
+    if c2 == 0.0:
+        return _lin(c0, c1, dfz)
+    return c0 + dfz * (c1 + c2 * dfz)
+
+
+def _cap_one(e: Any) -> Any:
+    """Curvature factors are limited to E <= 1 (4.E14, 4.E24, 4.E44, 4.E56, 4.E64)."""
+    return np.minimum(e, 1.0) if isinstance(e, np.ndarray) else min(e, 1.0)
+
+
+def _mf_angle(b: Any, c: Any, e: Any, x: Any) -> Any:
+    """C atan(B x - E (B x - atan(B x))): the argument of sin / cos in every MF curve.
+
+    Pacejka 2012 eq. (4.6): y = D sin[C arctan{B x - E (B x - arctan B x)}].
+    Works in place on its own temporaries (never on ``b``, ``e`` or ``x``).
+    """
+    bx = b * x
+    if not (isinstance(bx, np.ndarray) and bx.ndim > 0):  # scalars: plain expression
+        if _is_zero(e):
+            return c * np.arctan(bx)
+        return c * np.arctan(bx - e * (bx - np.arctan(bx)))
+    if _is_zero(e):
+        out = np.arctan(bx, out=bx)
+    else:
+        out = np.arctan(bx)
+        np.subtract(bx, out, out=out)  # B x - atan(B x)
+        out *= e
+        np.subtract(bx, out, out=out)  # B x - E (B x - atan(B x))
+        np.arctan(out, out=out)
+    if c != 1.0:
+        out *= c
+    return out
+
+
+def _cos_mf(b: Any, c: Any, e: Any, x: Any) -> Any:
+    """cos(C atan(B x - E (B x - atan B x))); for C = 1, E = 0 exactly 1 / sqrt(1 + (B x)^2)."""
+    if c == 1.0 and _is_zero(e):
+        bx = b * x
+        if isinstance(bx, np.ndarray) and bx.ndim > 0:
+            bx *= bx
+            bx += 1.0
+            np.sqrt(bx, out=bx)
+            return np.reciprocal(bx, out=bx)
+        return 1.0 / np.sqrt(1.0 + bx * bx)
+    angle = _mf_angle(b, c, e, x)
+    if isinstance(angle, np.ndarray) and angle.ndim > 0:
+        return np.cos(angle, out=angle)
+    return np.cos(angle)
+
+
+def _sin_mf(b: Any, c: Any, e: Any, x: Any) -> Any:
+    """sin(C atan(B x - E (B x - atan B x))), the Magic Formula divided by D (4.6)."""
+    angle = _mf_angle(b, c, e, x)
+    if isinstance(angle, np.ndarray) and angle.ndim > 0:
+        return np.sin(angle, out=angle)
+    return np.sin(angle)
+
+
+def _load_increment(p: TyreParams, fz: FloatArray) -> tuple[float, FloatArray]:
+    """Fz0' = LFZO Fz0 (4.E1) and dfz = (Fz - Fz0') / Fz0' (4.E2a)."""
+    fz0p = p.fnomin * p.lfzo  # N
+    return fz0p, fz / fz0p - 1.0
+
+
+def _mu_x(p: TyreParams, dfz: Any, gamma_x: Any, lmux: Any) -> Any:
+    """Longitudinal friction coefficient (4.E13, MF 5.2: no pressure terms)."""
+    return _lin(p.pdx1, p.pdx2, dfz) * ((1.0 - p.pdx3 * gamma_x * gamma_x) * lmux)
+
+
+def _mu_y(p: TyreParams, dfz: Any, gamma_y: Any, lmuy: Any) -> Any:
+    """Lateral friction coefficient (4.E23, MF 5.2: no pressure terms)."""
+    return _lin(p.pdy1, p.pdy2, dfz) * ((1.0 - p.pdy3 * gamma_y * gamma_y) * lmuy)
+
+
+def _kx(p: TyreParams, fz: Any, dfz: Any) -> Any:
+    """Longitudinal slip stiffness K_xkappa = Fz (pKx1 + pKx2 dfz) exp(pKx3 dfz) LKX (4.E15), N."""
+    k = fz * _lin(p.pkx1 * p.lkx, p.pkx2 * p.lkx, dfz)
+    return k if p.pkx3 == 0.0 else k * np.exp(p.pkx3 * dfz)
+
+
+def _ky(p: TyreParams, fz: Any, fz0p: float, gamma_y: Any) -> Any:
+    """Cornering stiffness K_yalpha, MF 5.2 form of (4.E25), N/rad.
+
+    K_ya = pKy1 Fz0' sin[2 atan{Fz / (pKy2 Fz0')}] (1 - pKy3 |gamma*|) LKY,
+    evaluated with sin(2 atan u) = 2 u / (1 + u^2).
+    """
+    u = fz / (p.pky2 * fz0p)
+    scale = (2.0 * p.pky1 * fz0p * p.lky) * (1.0 - p.pky3 * _abs(gamma_y))
+    return scale * u / (1.0 + u * u)
+
+
+def _g_xa(p: TyreParams, kappa: FloatArray, alpha_s: FloatArray, dfz: Any) -> Any:
+    """Combined-slip weighting G_xa of Fx (4.E51-4.E57, MF 5.2 without the camber term).
+
+    G_xa = cos[C_xa atan{B_xa a_s - E_xa (B_xa a_s - atan(B_xa a_s))}] / G_xa0,
+    a_s = alpha* + S_Hxa, G_xa0 the same at a_s = S_Hxa,
+    B_xa = rBx1 cos[atan(rBx2 kappa)] LXAL, C_xa = rCx1, E_xa = rEx1 + rEx2 dfz, S_Hxa = rHx1;
+    cos(atan(u)) = 1 / sqrt(1 + u^2).
+    """
+    rbx2_kappa = p.rbx2 * kappa
+    b_xa = (p.rbx1 * p.lxal) / np.sqrt(1.0 + rbx2_kappa * rbx2_kappa)  # -
+    e_xa = _cap_one(_lin(p.rex1, p.rex2, dfz))  # -
+    shxa = p.rhx1  # rad
+    if shxa == 0.0:
+        return _cos_mf(b_xa, p.rcx1, e_xa, alpha_s)  # G_xa0 = cos(0) = 1
+    return _cos_mf(b_xa, p.rcx1, e_xa, alpha_s + shxa) / _cos_mf(b_xa, p.rcx1, e_xa, shxa)
+
+
+def _g_yk(p: TyreParams, kappa: FloatArray, alpha_s: FloatArray, dfz: Any) -> Any:
+    """Combined-slip weighting G_yk of Fy (4.E59-4.E65, MF 5.2 without the camber term).
+
+    G_yk = cos[C_yk atan{B_yk k_s - E_yk (B_yk k_s - atan(B_yk k_s))}] / G_yk0,
+    k_s = kappa + S_Hyk, G_yk0 the same at k_s = S_Hyk,
+    B_yk = rBy1 cos[atan{rBy2 (alpha* - rBy3)}] LYKA, C_yk = rCy1, E_yk = rEy1 + rEy2 dfz,
+    S_Hyk = rHy1 + rHy2 dfz.
+    """
+    rby2_alpha = p.rby2 * (alpha_s - p.rby3)
+    b_yk = (p.rby1 * p.lyka) / np.sqrt(1.0 + rby2_alpha * rby2_alpha)  # -
+    e_yk = _cap_one(_lin(p.rey1, p.rey2, dfz))  # -
+    shyk = _lin(p.rhy1, p.rhy2, dfz)  # -
+    if _is_zero(shyk):
+        return _cos_mf(b_yk, p.rcy1, e_yk, kappa)  # G_yk0 = 1
+    return _cos_mf(b_yk, p.rcy1, e_yk, kappa + shyk) / _cos_mf(b_yk, p.rcy1, e_yk, shyk)
+
+
+def tyre_forces(
+    p: TyreParams,
+    kappa: ArrayLike,
+    alpha: ArrayLike,
+    Fz: ArrayLike,
+    *,
+    gamma: ArrayLike = 0.0,
+    lambda_mu: ArrayLike = 1.0,
+    vx: ArrayLike | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Steady-state tyre forces and aligning moment, MF 5.2 combined slip.
+
+    Parameters
+    ----------
+    p : TyreParams
+        Tyre coefficients (:func:`default_tyre`, :func:`read_tir`).
+    kappa : array_like
+        Longitudinal slip ratio (-), positive when driving.
+    alpha : array_like
+        Slip angle (rad), positive alpha gives positive Fy.
+    Fz : array_like
+        Vertical load (N); values <= 0 (wheel off the ground) give zero forces.
+    gamma : array_like, default 0
+        Camber angle (rad).
+    lambda_mu : array_like, default 1
+        Road-friction scaling (>= 0), applied as LMUX = LMUY = lambda_mu times the
+        file's LMUX / LMUY (see :func:`friction_scale`); 0 is a frictionless road.
+    vx : array_like, optional
+        Wheel-centre forward speed (m/s); only its sign is used (rolling backwards
+        reverses the trail and residual torque). ``None`` means forward.
+
+    Returns
+    -------
+    Fx, Fy, Mz : ndarray
+        Longitudinal force (N), lateral force (N), aligning moment (N m), all of the
+        broadcast shape of the inputs.
+
+    Example
+    -------
+    >>> p = default_tyre()
+    >>> Fx, Fy, Mz = tyre_forces(p, 0.0, 0.02, 4000.0)
+    >>> bool(Fy > 0 and Mz < 0)
+    True
+    """
+    kappa_a = _as_float(kappa)
+    alpha_a = _as_float(alpha)
+    fz = np.maximum(_as_float(Fz), 0.0)  # N; a lifted wheel carries no load
+    gam = _scalar_or_array(gamma)
+    lam = _scalar_or_array(lambda_mu)
+    if vx is None:
+        sgn_vx: Any = 1.0
+    else:
+        sgn_vx = np.where(_as_float(vx) < 0.0, -1.0, 1.0)
+
+    r0 = p.unloaded_radius  # m
+    fz0p, dfz = _load_increment(p, fz)  # N, -
+    alpha_s = np.tan(alpha_a)  # alpha* (4.E3), sign of V_cx already in alpha's definition
+    cos_alpha = np.cos(alpha_a)  # cos'(alpha) = |V_cx| / V_c (4.E6)
+    gamma_s = np.sin(gam) if isinstance(gam, np.ndarray) else math.sin(gam)  # gamma* (4.E4)
+    gamma_x = gamma_s * p.lgax  # camber seen by Fx (MF 5.2 LGAX)
+    gamma_y = gamma_s * p.lgay  # camber seen by Fy (MF 5.2 LGAY)
+    gamma_z = gamma_s * p.lgaz  # camber seen by Mz (MF 5.2 LGAZ)
+    lmux = p.lmux * lam  # lambda*_mux = lambda'_mux (4.E7, 4.E8 with LMUV = 0, A_mu = 1)
+    lmuy = p.lmuy * lam  # lambda*_muy = lambda'_muy
+
+    # ---- pure longitudinal slip, Fx0 (4.E9-4.E18) --------------------------------
+    shx = _lin(p.phx1 * p.lhx, p.phx2 * p.lhx, dfz)  # horizontal shift (4.E17), -
+    kappa_x = kappa_a if _is_zero(shx) else kappa_a + shx  # (4.E10)
+    c_x = p.pcx1 * p.lcx  # shape factor (4.E11), -
+    mu_x = _mu_x(p, dfz, gamma_x, lmux)  # (4.E13), -
+    d_x = mu_x * fz  # peak value (4.E12), N
+    e_x = _quad(p.pex1 * p.lex, p.pex2 * p.lex, p.pex3 * p.lex, dfz)  # curvature (4.E14)
+    if p.pex4 != 0.0:  # drive / brake asymmetry, (1 - pEx4 sgn(kappa_x))
+        e_x = e_x * (1.0 - p.pex4 * np.sign(kappa_x))
+    e_x = _cap_one(e_x)  # <= 1
+    k_x = _kx(p, fz, dfz)  # slip stiffness (4.E15), N
+    b_x = k_x / (c_x * d_x + _EPS_FORCE)  # stiffness factor (4.E16), -
+    fx0 = d_x * _sin_mf(b_x, c_x, e_x, kappa_x)  # (4.E9), N
+    svx_coeff = _lin(p.pvx1, p.pvx2, dfz)  # vertical shift S_Vx / Fz (4.E18), -
+    if not _is_zero(svx_coeff):
+        fx0 = fx0 + fz * svx_coeff * (p.lvx * lmux)
+
+    # ---- pure lateral slip, Fy0 (4.E19-4.E30) ------------------------------------
+    shy = _lin(p.phy1 * p.lhy, p.phy2 * p.lhy, dfz) + p.phy3 * gamma_y  # (4.E27), rad
+    alpha_y = alpha_s if _is_zero(shy) else alpha_s + shy  # (4.E20)
+    c_y = p.pcy1 * p.lcy  # shape factor (4.E21), -
+    mu_y = _mu_y(p, dfz, gamma_y, lmuy)  # (4.E23), -
+    d_y = mu_y * fz  # peak value (4.E22), N
+    e_y = _lin(p.pey1 * p.ley, p.pey2 * p.ley, dfz)  # curvature (4.E24)
+    e_y_asym = p.pey3 + p.pey4 * gamma_y  # asymmetry, (1 - (pEy3 + pEy4 gamma*) sgn(alpha_y))
+    if not _is_zero(e_y_asym):
+        e_y = e_y * (1.0 - e_y_asym * np.sign(alpha_y))
+    e_y = _cap_one(e_y)  # <= 1
+    k_y = _ky(p, fz, fz0p, gamma_y)  # cornering stiffness (4.E25, MF 5.2), N/rad
+    b_y = k_y / (c_y * d_y + _EPS_FORCE)  # stiffness factor (4.E26), 1/rad
+    fy0 = d_y * _sin_mf(b_y, c_y, e_y, alpha_y)  # (4.E19), N
+    svy_coeff = _lin(p.pvy1, p.pvy2, dfz) * p.lvy + _lin(p.pvy3, p.pvy4, dfz) * gamma_y
+    svy: Any = 0.0  # vertical shift S_Vy (4.E29), N
+    if not _is_zero(svy_coeff):
+        svy = fz * svy_coeff * lmuy
+        fy0 = fy0 + svy
+
+    # ---- combined slip: Fx = G_xa Fx0 (4.E50), Fy = G_yk Fy0 + S_Vyk (4.E58) -----
+    fx = _g_xa(p, kappa_a, alpha_s, dfz) * fx0  # N
+    fy = _g_yk(p, kappa_a, alpha_s, dfz) * fy0  # N
+    dvyk_coeff = _lin(p.rvy1, p.rvy2, dfz) + p.rvy3 * gamma_s  # D_Vyk / (mu_y Fz) (4.E67)
+    svyk: Any = 0.0  # kappa-induced side force S_Vyk (4.E66), N
+    if not _is_zero(dvyk_coeff):
+        rvy4_alpha = p.rvy4 * alpha_s
+        dvyk = mu_y * fz * dvyk_coeff / np.sqrt(1.0 + rvy4_alpha * rvy4_alpha)  # (4.E67), N
+        svyk = dvyk * np.sin(p.rvy5 * np.arctan(p.rvy6 * kappa_a)) * p.lvyka  # (4.E66), N
+        fy = fy + svyk
+
+    # ---- aligning moment, pure-slip coefficients (4.E31-4.E49) -------------------
+    k_y_reg = k_y + _EPS_STIFFNESS  # K'_ya (4.E39), N/rad
+    sht = _lin(p.qhz1, p.qhz2, dfz) + _lin(p.qhz3, p.qhz4, dfz) * gamma_z  # (4.E35), rad
+    alpha_t = alpha_s if _is_zero(sht) else alpha_s + sht  # (4.E34)
+    b_t = _quad(p.qbz1, p.qbz2, p.qbz3, dfz) * (  # trail slope factor (4.E40, MF 5.2), 1/rad
+        (1.0 + p.qbz4 * gamma_z + p.qbz5 * _abs(gamma_z)) * p.lky / (lmuy + _EPS_MU)
+    )
+    c_t = p.qcz1  # (4.E41)
+    d_t = fz * _lin(p.qdz1, p.qdz2, dfz) * (  # peak trail (4.E42-4.E43), m
+        (1.0 + p.qdz3 * gamma_z + p.qdz4 * gamma_z * gamma_z) * (r0 / fz0p) * p.ltr
+    )
+    if vx is not None:
+        d_t = d_t * sgn_vx  # sgn(V_cx): the trail is behind the centre in the direction of travel
+    e_t = _quad(p.qez1, p.qez2, p.qez3, dfz)  # trail curvature (4.E44)
+    e_t_asym = p.qez4 + p.qez5 * gamma_z
+    if not _is_zero(e_t_asym):
+        e_t = e_t * (1.0 + e_t_asym * (2.0 / math.pi) * np.arctan(b_t * c_t * alpha_t))
+    e_t = _cap_one(e_t)  # <= 1
+
+    # ---- aligning moment, combined slip (4.E71-4.E78) ----------------------------
+    # alpha_t,eq = sqrt(alpha_t^2 + (K_xk / K'_ya)^2 kappa^2) sgn(alpha_t)  (4.E77), rad.
+    # The factor sgn(alpha_t) is left out: t (4.E73) and M_zr (4.E75) are even functions
+    # of alpha_t,eq and alpha_r,eq (cos of an odd function), so it has no effect.
+    kx_over_ky_kappa = k_x / k_y_reg * kappa_a  # rad
+    kk2 = kx_over_ky_kappa * kx_over_ky_kappa  # rad^2
+    alpha_t_eq = np.sqrt(alpha_t * alpha_t + kk2)  # (4.E77), rad
+    trail = d_t * _cos_mf(b_t, c_t, e_t, alpha_t_eq) * cos_alpha  # pneumatic trail t (4.E73), m
+    fy_prime = fy if _is_zero(svyk) else fy - svyk  # F'_y (4.E74), N
+    mz = -trail * fy_prime  # N m
+    # moment arm of Fx: s = R0 {sSz1 + sSz2 (Fy / Fz0') + (sSz3 + sSz4 dfz) gamma*} LS (4.E76), m
+    s_arm = (r0 * p.ls) * (p.ssz1 + _lin(p.ssz3, p.ssz4, dfz) * gamma_z)
+    if p.ssz2 != 0.0:
+        s_arm = s_arm + (r0 * p.ls * p.ssz2 / fz0p) * fy
+    if not _is_zero(s_arm):
+        mz = mz + s_arm * fx
+    # residual torque: M_zr = D_r cos[atan(B_r alpha_r,eq)] (4.E75, C_r = 1 in MF 5.2)
+    d_r_coeff = _lin(p.qdz6, p.qdz7, dfz) * p.lres + _lin(p.qdz8, p.qdz9, dfz) * gamma_z
+    if not _is_zero(d_r_coeff):
+        d_r = fz * d_r_coeff * ((r0 * lmuy) * cos_alpha)  # (4.E47, MF 5.2), N m
+        if vx is not None:
+            d_r = d_r * sgn_vx
+        b_r = p.qbz9 * p.lky / (lmuy + _EPS_MU)  # (4.E45), 1/rad
+        if p.qbz10 != 0.0:
+            b_r = b_r + p.qbz10 * b_y * c_y
+        shf = shy if _is_zero(svy) else shy + svy / k_y_reg  # (4.E38), rad
+        alpha_r = alpha_s if _is_zero(shf) else alpha_s + shf  # (4.E37)
+        alpha_r_eq = np.sqrt(alpha_r * alpha_r + kk2)  # (4.E78), rad
+        b_r_a = b_r * alpha_r_eq
+        mz = mz + d_r / np.sqrt(1.0 + b_r_a * b_r_a)  # (4.E71-4.E72), N m
+    shape = np.broadcast_shapes(
+        kappa_a.shape, alpha_a.shape, fz.shape, np.shape(gam), np.shape(lam), np.shape(sgn_vx)
+    )
+    return _full(fx, shape), _full(fy, shape), _full(mz, shape)
+
+
+def _full(x: Any, shape: tuple[int, ...]) -> FloatArray:
+    """``x`` as a float array of the broadcast shape (a no-op when it has it already)."""
+    if isinstance(x, np.ndarray) and x.shape == shape:
+        return x
+    return np.broadcast_to(np.asarray(x, dtype=np.float64), shape).copy()
+
+
+def combined_slip_weights(
+    p: TyreParams, kappa: ArrayLike, alpha: ArrayLike, Fz: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """The combined-slip weighting functions (G_xa, G_yk) of MF 5.2 (4.E51, 4.E59).
+
+    G_xa multiplies the pure-slip Fx0 by the effect of the slip angle, G_yk the
+    pure-slip Fy0 by the effect of the slip ratio; both are 1 when the other slip
+    is zero (with zero shifts RHX1, RHY1, RHY2).
+    """
+    kappa_a = _as_float(kappa)
+    alpha_s = np.tan(_as_float(alpha))
+    fz = np.maximum(_as_float(Fz), 0.0)
+    _, dfz = _load_increment(p, fz)
+    shape = np.broadcast_shapes(kappa_a.shape, alpha_s.shape, fz.shape)
+    return _full(_g_xa(p, kappa_a, alpha_s, dfz), shape), _full(_g_yk(p, kappa_a, alpha_s, dfz), shape)
+
+
+def friction_scale(p: TyreParams, mu_road: ArrayLike) -> FloatArray:
+    """The lambda_mu that gives the tyre a peak lateral friction ``mu_road`` at nominal load.
+
+    At Fz = Fz0 (dfz = 0 when LFZO = 1), zero camber, mu_y = PDY1 LMUY lambda_mu
+    (4.E23), so ``lambda_mu = mu_road / (PDY1 LMUY)`` (with LFZO != 1 the exact
+    dfz = 1 / LFZO - 1 is used). The same factor scales LMUX, so the peak
+    longitudinal friction becomes mu_road PDX1 / PDY1 (1.15 mu_road for the
+    shipped tyre): the tyre's own x/y friction ratio is kept.
+
+    Raises
+    ------
+    ValueError
+        If ``mu_road`` is negative or not finite.
+
+    Example
+    -------
+    >>> p = default_tyre()
+    >>> float(friction_scale(p, 0.5))
+    0.5
+    """
+    mu = _as_float(mu_road)
+    if not np.all(np.isfinite(mu)) or np.any(mu < 0.0):
+        raise ValueError(f"mu_road must be finite and >= 0, got {mu_road!r}")
+    dfz_nominal = 1.0 / p.lfzo - 1.0
+    mu_y_unit = _mu_y(p, dfz_nominal, 0.0, p.lmuy)  # mu_y at Fz0 with lambda_mu = 1
+    return np.asarray(mu / mu_y_unit, dtype=np.float64)
+
+
+def cornering_stiffness(p: TyreParams, Fz: ArrayLike, gamma: ArrayLike = 0.0) -> FloatArray:
+    """Cornering stiffness K_yalpha = dFy0/dalpha at alpha_y = 0 (N/rad), MF 5.2 (4.E25).
+
+    ``K_ya = PKY1 Fz0' sin(2 atan(Fz / (PKY2 Fz0'))) (1 - PKY3 |gamma|) LKY``. With zero
+    horizontal shift (PHY1 = PHY2 = 0 and no camber) this is dFy/dalpha at
+    alpha = kappa = 0; it does not depend on the road friction.
+    """
+    fz = np.maximum(_as_float(Fz), 0.0)
+    fz0p, _ = _load_increment(p, fz)
+    gamma_y = np.sin(_as_float(gamma)) * p.lgay
+    return np.asarray(_ky(p, fz, fz0p, gamma_y), dtype=np.float64)
+
+
+def longitudinal_stiffness(p: TyreParams, Fz: ArrayLike) -> FloatArray:
+    """Longitudinal slip stiffness K_xkappa = dFx0/dkappa at kappa_x = 0 (N), MF 5.2 (4.E15)."""
+    fz = np.maximum(_as_float(Fz), 0.0)
+    _, dfz = _load_increment(p, fz)
+    return np.asarray(_kx(p, fz, dfz), dtype=np.float64)
+
+
+def peak_friction(
+    p: TyreParams, Fz: ArrayLike, lambda_mu: ArrayLike = 1.0, gamma: ArrayLike = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """Peak friction coefficients (mu_x, mu_y) = (D_x / Fz, D_y / Fz) in pure slip (4.E13, 4.E23).
+
+    The pure-slip peak forces are D_x = mu_x Fz and D_y = mu_y Fz (plus the
+    vertical shifts, zero for the shipped tyre). Decreases with load when
+    PDX2 / PDY2 < 0.
+    """
+    fz = np.maximum(_as_float(Fz), 0.0)
+    _, dfz = _load_increment(p, fz)
+    lam = _as_float(lambda_mu)
+    gamma_s = np.sin(_as_float(gamma))
+    mu_x = _mu_x(p, dfz, gamma_s * p.lgax, p.lmux * lam)
+    mu_y = _mu_y(p, dfz, gamma_s * p.lgay, p.lmuy * lam)
+    shape = np.broadcast_shapes(np.shape(mu_x), np.shape(mu_y))
+    return (
+        np.broadcast_to(np.asarray(mu_x, dtype=np.float64), shape).copy(),
+        np.broadcast_to(np.asarray(mu_y, dtype=np.float64), shape).copy(),
+    )
+
+
+def effective_rolling_radius(p: TyreParams, Fz: ArrayLike) -> FloatArray:
+    """Effective rolling radius r_e (m): V_x = Omega r_e in free rolling.
+
+    MF-Tyre 5.2 form (``.tir`` keys BREFF, DREFF, FREFF; Pacejka 2012 ch. 8-9):
+
+        rho_Fz = Fz / Cz                         (vertical deflection of a linear tyre, m)
+        rho_d  = rho_Fz / (Fz0 / Cz) = Fz / Fz0  (normalised deflection, -)
+        r_e    = R0 - (Fz0 / Cz) (DREFF atan(BREFF rho_d) + FREFF rho_d)
+
+    At Fz = Fz0 the shipped tyre gives r_e = R0 - 0.46 rho_Fz0, between the loaded
+    radius R0 - rho_Fz and R0 (so for 0.5-2 Fz0); above Fz0 r_e hardly changes with
+    load (dr_e/dFz ~ 0.1 of the loaded radius's), the radial-tyre behaviour the
+    BREFF/DREFF/FREFF form was made for. Below ~0.4 Fz0 this
+    form (with DREFF BREFF + FREFF > 1, as in published MF-Swift files) puts r_e
+    slightly under the loaded radius; r_e(0) = R0.
+    """
+    fz = np.maximum(_as_float(Fz), 0.0)  # N
+    rho_nominal = p.fnomin / p.vertical_stiffness  # deflection at Fz0, m
+    rho_d = fz / p.fnomin  # normalised deflection, -
+    return np.asarray(
+        p.unloaded_radius - rho_nominal * (p.dreff * np.arctan(p.breff * rho_d) + p.freff * rho_d),
+        dtype=np.float64,
+    )
+
+
+def relaxation_lengths(
+    p: TyreParams, Fz: ArrayLike, gamma: ArrayLike = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """Relaxation lengths (sigma_kappa, sigma_alpha) in m, MF-Tyre 5.2 (keys PTX1-3, PTY1-2).
+
+        sigma_kappa = Fz (PTX1 + PTX2 dfz) exp(-PTX3 dfz) (R0 / Fz0') LSGKP
+        sigma_alpha = PTY1 sin(2 atan(Fz / (PTY2 Fz0'))) (1 - PKY3 |gamma|) R0 LFZO LSGAL
+
+    Use with the first-order slip lag d(kappa')/dt = (kappa - kappa') |V_x| / sigma_kappa
+    (Pacejka 2012 sec. 7.2) to keep slips finite near standstill.
+    """
+    fz = np.maximum(_as_float(Fz), 0.0)
+    fz0p, dfz = _load_increment(p, fz)
+    r0 = p.unloaded_radius
+    sigma_kappa = fz * (p.ptx1 + p.ptx2 * dfz) * np.exp(-p.ptx3 * dfz) * (r0 / fz0p) * p.lsgkp
+    gamma_y = np.sin(_as_float(gamma)) * p.lgay
+    sigma_alpha = (
+        p.pty1
+        * np.sin(2.0 * np.arctan(fz / (p.pty2 * fz0p)))
+        * (1.0 - p.pky3 * np.abs(gamma_y))
+        * r0
+        * p.lfzo
+        * p.lsgal
+    )
+    return np.asarray(sigma_kappa, dtype=np.float64), np.asarray(sigma_alpha, dtype=np.float64)
+
+
+def rolling_resistance_moment(
+    p: TyreParams,
+    Fz: ArrayLike,
+    vx: ArrayLike,
+    *,
+    Fx: ArrayLike = 0.0,
+    v_smooth: float = 0.1,
+) -> FloatArray:
+    """Rolling resistance moment M_y about the wheel axis (N m), MF 5.2 (QSY1-QSY4).
+
+        |M_y| = Fz R0 (QSY1 + QSY2 Fx / Fz0 + QSY3 |V_x / V0| + QSY4 (V_x / V0)^4) LMY
+
+    (Pacejka 2012 eq. 4.E70 without the MF 6.1 load-exponent, camber and pressure
+    terms; V0 = LONGVL.) Sign: opposes rolling. A wheel rolling forward spins with
+    positive omega_y (ISO: y to the left), so M_y < 0 for V_x > 0. The sign is
+    smoothed as tanh(V_x / v_smooth) so the moment vanishes continuously at rest
+    (no chatter); ``v_smooth`` in m/s.
+
+    Example
+    -------
+    >>> p = default_tyre()
+    >>> bool(rolling_resistance_moment(p, 4000.0, 10.0) < 0)
+    True
+    """
+    if not v_smooth > 0.0:
+        raise ValueError(f"v_smooth must be > 0 m/s, got {v_smooth!r}")
+    fz = np.maximum(_as_float(Fz), 0.0)  # N
+    v = _as_float(vx)  # m/s
+    v_ratio = v / p.longvl  # V_x / V0, -
+    v_ratio2 = v_ratio * v_ratio
+    coefficient = (
+        p.qsy1 + p.qsy2 * _as_float(Fx) / p.fnomin + p.qsy3 * np.abs(v_ratio) + p.qsy4 * v_ratio2 * v_ratio2
+    )
+    return np.asarray(
+        -np.tanh(v / v_smooth) * fz * p.unloaded_radius * coefficient * p.lmy, dtype=np.float64
+    )

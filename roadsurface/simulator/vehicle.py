@@ -1,0 +1,385 @@
+"""Vehicle parameters: a readable JSON file, loaded into typed dataclasses and checked.
+
+The default vehicle is ``data/c_class_hatchback.json`` (a front-wheel-drive
+C-segment hatchback standing in for CarSim's "C-Class Hatchback"); its
+``sources`` field cites the public data behind every value. Copy that file,
+edit it and load it with :func:`load_vehicle` to simulate another car.
+
+All quantities are SI except where a field name says otherwise (``_rpm``,
+``_deg``, ``_MPa``): those are converted once, here, by the properties.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from ..data.channels import DEG_TO_RAD, G_STANDARD, RPM_TO_RAD_S
+
+G = G_STANDARD  # m/s^2
+
+
+class VehicleFileError(ValueError):
+    """A vehicle parameter file is invalid; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Body:
+    """Mass, geometry and inertias (SAE J670 / ISO 8855 vehicle axes)."""
+
+    mass_kg: float  # total mass, including unsprung masses
+    unsprung_mass_front_kg: float  # both front corners together
+    unsprung_mass_rear_kg: float
+    wheelbase_m: float
+    cg_to_front_axle_m: float  # "a"; CG to rear axle is b = L - a
+    track_front_m: float
+    track_rear_m: float
+    cg_height_m: float
+    yaw_inertia_kgm2: float  # whole vehicle, about the CG z axis
+    roll_inertia_sprung_kgm2: float  # sprung mass, about its roll axis
+    pitch_inertia_sprung_kgm2: float
+
+    @property
+    def cg_to_rear_axle_m(self) -> float:
+        """``b = L - a``."""
+        return self.wheelbase_m - self.cg_to_front_axle_m
+
+    @property
+    def sprung_mass_kg(self) -> float:
+        """Sprung mass ``m_s = m - m_uf - m_ur``."""
+        return self.mass_kg - self.unsprung_mass_front_kg - self.unsprung_mass_rear_kg
+
+
+@dataclass(frozen=True)
+class Suspension:
+    """Roll and pitch stiffness/damping and roll-centre heights (Gillespie ch. 8)."""
+
+    roll_centre_height_front_m: float
+    roll_centre_height_rear_m: float
+    roll_stiffness_front_Nm_per_rad: float
+    roll_stiffness_rear_Nm_per_rad: float
+    roll_damping_front_Nms_per_rad: float
+    roll_damping_rear_Nms_per_rad: float
+    pitch_stiffness_Nm_per_rad: float
+    pitch_damping_Nms_per_rad: float
+
+
+@dataclass(frozen=True)
+class Aero:
+    """Aerodynamic drag ``F = 1/2 rho Cd A v^2`` (Gillespie ch. 4)."""
+
+    drag_coefficient: float
+    frontal_area_m2: float
+    air_density_kg_m3: float
+
+
+@dataclass(frozen=True)
+class Wheels:
+    """Wheel spin inertias and the tyre's transient (relaxation) behaviour."""
+
+    spin_inertia_front_kgm2: float  # wheel, tyre, disc and half shaft
+    spin_inertia_rear_kgm2: float
+    low_speed_damping_long_Ns_per_m: float  # damping of the tyre spring near standstill
+    low_speed_damping_lat_Ns_per_m: float
+    low_speed_threshold_m_s: float  # the damping fades out above this speed
+    min_slip_speed_m_s: float  # slip denominators never fall below this speed
+    road_friction_isotropic: bool  # road mu = peak friction in x and in y (see dynamics.road_tyre)
+
+
+@dataclass(frozen=True)
+class Steering:
+    """Steering-wheel to road-wheel kinematics and the steering-wheel torque model."""
+
+    ratio: float  # steering-wheel angle / mean front road-wheel angle
+    max_wheel_angle_deg: float  # steering-wheel lock, either side
+    max_rate_deg_s: float  # fastest steering-wheel rate a driver or robot applies
+    ackermann_fraction: float  # 0 parallel steer, 1 full Ackermann
+    mechanical_trail_m: float  # caster trail: contact patch behind the kingpin axis
+    scrub_radius_m: float  # contact patch outboard of the kingpin axis
+    assist_fraction: float  # share of the rack load the driver supplies (power assist)
+    column_damping_Nms_per_rad: float
+    column_friction_Nm: float
+
+    @property
+    def max_wheel_angle_rad(self) -> float:
+        """Steering-wheel lock in radians."""
+        return self.max_wheel_angle_deg * DEG_TO_RAD
+
+    @property
+    def max_rate_rad_s(self) -> float:
+        """Steering-wheel rate limit in rad/s."""
+        return self.max_rate_deg_s * DEG_TO_RAD
+
+
+@dataclass(frozen=True)
+class Powertrain:
+    """Engine map, torque converter, automatic gearbox and open front differential."""
+
+    engine_speed_rpm: tuple[float, ...]
+    engine_full_load_torque_Nm: tuple[float, ...]
+    engine_drag_torque_Nm: tuple[float, ...]  # closed-throttle friction and pumping torque
+    engine_inertia_kgm2: float
+    idle_speed_rpm: float
+    gear_ratios: tuple[float, ...]
+    final_drive_ratio: float
+    driveline_efficiency: float
+    converter_stall_speed_rpm: float  # engine speed at full throttle with the output held
+    converter_stall_torque_ratio: float
+    converter_coupling_speed_ratio: float
+    upshift_rpm_closed_throttle: float
+    upshift_rpm_full_throttle: float
+    downshift_rpm_closed_throttle: float
+    downshift_rpm_full_throttle: float
+    min_time_between_shifts_s: float
+
+    @property
+    def engine_speed_rad_s(self) -> npt.NDArray[np.float64]:
+        """Map breakpoints in rad/s."""
+        return np.asarray(self.engine_speed_rpm, dtype=np.float64) * RPM_TO_RAD_S
+
+    @property
+    def idle_speed_rad_s(self) -> float:
+        """Idle speed in rad/s."""
+        return self.idle_speed_rpm * RPM_TO_RAD_S
+
+    @property
+    def n_gears(self) -> int:
+        """Number of forward gears."""
+        return len(self.gear_ratios)
+
+
+@dataclass(frozen=True)
+class Brakes:
+    """Pedal -> master-cylinder pressure -> wheel torque, proportioning, ABS and traction control."""
+
+    max_pressure_MPa: float  # at full pedal
+    pressure_time_constant_s: float
+    torque_gain_front_Nm_per_MPa: float
+    torque_gain_rear_Nm_per_MPa: float
+    rear_proportioning_knee_MPa: float
+    rear_proportioning_slope: float
+    abs_enabled: bool
+    abs_release_slip: float  # dump pressure when slip ratio < -release
+    abs_reapply_slip: float  # rebuild pressure when slip ratio > -reapply
+    abs_dump_rate_MPa_s: float
+    abs_apply_rate_MPa_s: float
+    abs_min_speed_m_s: float
+    tcs_enabled: bool
+    tcs_slip_limit: float  # cut engine torque when a driven wheel's slip exceeds this
+    tcs_slip_resume: float
+
+
+@dataclass(frozen=True)
+class DriverParams:
+    """Closed-loop driver: path follower with preview and a throttle/brake speed controller."""
+
+    preview_time_s: float
+    min_preview_m: float
+    feedforward_preview_s: float
+    steer_lag_s: float
+    speed_kp_per_m_s: float
+    speed_ki_per_m: float
+    throttle_lag_s: float
+    brake_lag_s: float
+    max_brake_from_speed_control: float
+    update_period_s: float
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """A whole vehicle; see ``data/c_class_hatchback.json`` for the fields and their sources."""
+
+    name: str
+    description: str
+    body: Body
+    suspension: Suspension
+    aero: Aero
+    wheels: Wheels
+    steering: Steering
+    powertrain: Powertrain
+    brakes: Brakes
+    driver: DriverParams
+    tyre: str  # "default" or a path to a .tir file (relative to the vehicle file)
+    sources: dict[str, str]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (round-trips through :func:`vehicle_from_dict`)."""
+        return asdict(self)
+
+    def replace(self, **sections: dict[str, Any]) -> VehicleParams:
+        """A copy with fields of sections changed, e.g. ``replace(brakes={"abs_enabled": False})``."""
+        d = self.to_dict()
+        for sec, changes in sections.items():
+            if sec not in d or not isinstance(d[sec], dict):
+                raise KeyError(f"vehicle has no parameter section {sec!r}")
+            unknown = set(changes) - set(d[sec])
+            if unknown:
+                raise KeyError(f"section {sec!r} has no field(s) {', '.join(sorted(unknown))}")
+            d[sec].update(changes)
+        return vehicle_from_dict(d, where=f"{self.name} (modified)")
+
+
+_T = TypeVar("_T")
+_SECTIONS: dict[str, type] = {
+    "body": Body,
+    "suspension": Suspension,
+    "aero": Aero,
+    "wheels": Wheels,
+    "steering": Steering,
+    "powertrain": Powertrain,
+    "brakes": Brakes,
+    "driver": DriverParams,
+}
+# Fields allowed to be zero (all other numeric fields must be > 0).
+_MAY_BE_ZERO = {
+    "roll_centre_height_front_m", "roll_centre_height_rear_m", "ackermann_fraction",
+    "mechanical_trail_m", "scrub_radius_m", "column_damping_Nms_per_rad", "column_friction_Nm",
+    "low_speed_damping_long_Ns_per_m", "low_speed_damping_lat_Ns_per_m", "speed_ki_per_m",
+    "roll_damping_front_Nms_per_rad", "roll_damping_rear_Nms_per_rad", "feedforward_preview_s",
+    "rear_proportioning_knee_MPa", "max_brake_from_speed_control",
+}
+# Fields that may be negative as well (none at present; kept explicit).
+_FRACTIONS = {"ackermann_fraction", "assist_fraction", "driveline_efficiency",
+              "rear_proportioning_slope", "converter_coupling_speed_ratio",
+              "max_brake_from_speed_control"}
+
+
+def _section(cls: type[_T], raw: Any, where: str) -> _T:
+    if not isinstance(raw, dict):
+        raise VehicleFileError(f"{where}: must be an object")
+    names = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
+    missing = sorted(set(names) - set(raw))
+    if missing:
+        raise VehicleFileError(f"{where}: missing field(s) {', '.join(missing)}")
+    unknown = sorted(set(raw) - set(names))
+    if unknown:
+        raise VehicleFileError(f"{where}: unknown field(s) {', '.join(unknown)}")
+    values: dict[str, Any] = {}
+    for name, f in names.items():
+        v = raw[name]
+        loc = f"{where}.{name}"
+        if f.type in ("bool", bool):
+            if not isinstance(v, bool):
+                raise VehicleFileError(f"{loc}: must be true or false, got {v!r}")
+            values[name] = v
+            continue
+        if str(f.type).startswith("tuple"):
+            if not isinstance(v, (list, tuple)) or not v:
+                raise VehicleFileError(f"{loc}: must be a non-empty list of numbers")
+            arr = []
+            for i, x in enumerate(v):
+                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                    raise VehicleFileError(f"{loc}[{i}]: {x!r} is not a finite number")
+                if x < 0:
+                    raise VehicleFileError(f"{loc}[{i}]: must be >= 0, got {x}")
+                arr.append(float(x))
+            values[name] = tuple(arr)
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise VehicleFileError(f"{loc}: {v!r} is not a finite number")
+        x = float(v)
+        if name in _MAY_BE_ZERO:
+            if x < 0:
+                raise VehicleFileError(f"{loc}: must be >= 0, got {x}")
+        elif x <= 0:
+            raise VehicleFileError(f"{loc}: must be > 0, got {x}")
+        if name in _FRACTIONS and x > 1:
+            raise VehicleFileError(f"{loc}: must be at most 1, got {x}")
+        values[name] = x
+    return cls(**values)
+
+
+def _check_consistency(v: VehicleParams, where: str) -> None:
+    b = v.body
+    if not b.cg_to_front_axle_m < b.wheelbase_m:
+        raise VehicleFileError(
+            f"{where}: body.cg_to_front_axle_m ({b.cg_to_front_axle_m}) must be less than "
+            f"body.wheelbase_m ({b.wheelbase_m})"
+        )
+    if b.sprung_mass_kg <= 0.5 * b.mass_kg:
+        raise VehicleFileError(f"{where}: unsprung masses exceed half of body.mass_kg")
+    p = v.powertrain
+    n = len(p.engine_speed_rpm)
+    for name in ("engine_full_load_torque_Nm", "engine_drag_torque_Nm"):
+        if len(getattr(p, name)) != n:
+            raise VehicleFileError(
+                f"{where}: powertrain.{name} has {len(getattr(p, name))} values but "
+                f"powertrain.engine_speed_rpm has {n}"
+            )
+    if any(b2 <= b1 for b1, b2 in zip(p.engine_speed_rpm, p.engine_speed_rpm[1:], strict=False)):
+        raise VehicleFileError(f"{where}: powertrain.engine_speed_rpm must increase strictly")
+    if any(g2 >= g1 for g1, g2 in zip(p.gear_ratios, p.gear_ratios[1:], strict=False)):
+        raise VehicleFileError(f"{where}: powertrain.gear_ratios must decrease from 1st gear up")
+    if not p.downshift_rpm_closed_throttle < p.upshift_rpm_closed_throttle:
+        raise VehicleFileError(f"{where}: downshift speeds must lie below upshift speeds")
+    if not p.downshift_rpm_full_throttle < p.upshift_rpm_full_throttle:
+        raise VehicleFileError(f"{where}: downshift speeds must lie below upshift speeds")
+    if not p.idle_speed_rpm < p.converter_stall_speed_rpm < p.engine_speed_rpm[-1]:
+        raise VehicleFileError(f"{where}: need idle < converter stall speed < highest map speed")
+    br = v.brakes
+    if not br.abs_reapply_slip < br.abs_release_slip < 1:
+        raise VehicleFileError(f"{where}: need brakes.abs_reapply_slip < abs_release_slip < 1")
+    if not br.tcs_slip_resume < br.tcs_slip_limit:
+        raise VehicleFileError(f"{where}: need brakes.tcs_slip_resume < tcs_slip_limit")
+
+
+def vehicle_from_dict(doc: dict[str, Any], where: str = "vehicle") -> VehicleParams:
+    """Build and check :class:`VehicleParams` from a parsed JSON document."""
+    if not isinstance(doc, dict):
+        raise VehicleFileError(f"{where}: must be a JSON object")
+    allowed = {"name", "description", "tyre", "sources", *_SECTIONS}
+    unknown = sorted(set(doc) - allowed)
+    if unknown:
+        raise VehicleFileError(f"{where}: unknown top-level field(s) {', '.join(unknown)}")
+    missing = sorted({"name", *_SECTIONS} - set(doc))
+    if missing:
+        raise VehicleFileError(f"{where}: missing field(s) {', '.join(missing)}")
+    sources = doc.get("sources", {})
+    if not isinstance(sources, dict) or not all(isinstance(s, str) for s in sources.values()):
+        raise VehicleFileError(f"{where}.sources: must be an object of strings")
+    sections: dict[str, Any] = {k: _section(cls, doc[k], f"{where}: {k}") for k, cls in _SECTIONS.items()}
+    v = VehicleParams(
+        name=str(doc["name"]),
+        description=str(doc.get("description", "")),
+        tyre=str(doc.get("tyre", "default")),
+        sources=dict(sources),
+        **sections,
+    )
+    _check_consistency(v, where)
+    return v
+
+
+def load_vehicle(path: str | Path) -> VehicleParams:
+    """Read a vehicle parameter file (JSON); errors name the file and the field."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: no such vehicle file") from None
+    except json.JSONDecodeError as exc:
+        raise VehicleFileError(f"{p}: not valid JSON ({exc})") from None
+    v = vehicle_from_dict(doc, where=str(p))
+    if v.tyre != "default" and not Path(v.tyre).is_absolute():
+        v = VehicleParams(**{**{f.name: getattr(v, f.name) for f in fields(v)}, "tyre": str(p.parent / v.tyre)})
+    return v
+
+
+def default_vehicle() -> VehicleParams:
+    """The C-class front-wheel-drive hatchback shipped with the package."""
+    text = resources.files("roadsurface.simulator").joinpath("data/c_class_hatchback.json").read_text()
+    return vehicle_from_dict(json.loads(text), where="c_class_hatchback.json")
+
+
+# Keep the unit-conversion constants importable from one place.
+__all__ = [
+    "G", "DEG_TO_RAD", "RPM_TO_RAD_S", "Aero", "Body", "Brakes", "DriverParams", "Powertrain",
+    "Steering", "Suspension", "VehicleFileError", "VehicleParams", "Wheels", "default_vehicle",
+    "load_vehicle", "vehicle_from_dict",
+]

@@ -1,0 +1,77 @@
+"""ONNX export of the LSTM estimators: ONNX Runtime must reproduce PyTorch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from roadsurface._io import OutputExistsError
+from roadsurface.models.lstm import LSTMClassifier, LSTMRegressor
+from roadsurface.models.onnx_export import export_onnx, onnx_session
+
+
+@pytest.fixture(autouse=True)
+def one_thread():  # type: ignore[no-untyped-def]
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _windows(n: int, c: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(n, 10, c)).astype(np.float32)
+    return X, rng.integers(0, 3, n)
+
+
+@pytest.mark.parametrize("act", ["relu", "tanh"])
+def test_classifier_onnx_matches_pytorch(tmp_path: Path, act: str) -> None:
+    X, y = _windows(64)
+    clf = LSTMClassifier(hidden_sizes=(12, 5, 9), cell_activation=act, epochs=2, batch_size=16,
+                         patience=None).fit(X, y)
+    path = export_onnx(clf, tmp_path / "m.onnx")
+    proto = onnx.load(str(path))
+    lstm_nodes = [n for n in proto.graph.node if n.op_type == "LSTM"]
+    assert len(lstm_nodes) == 3
+    acts = [a for a in lstm_nodes[0].attribute if a.name == "activations"][0].strings
+    assert [s.decode() for s in acts] == ["Sigmoid", act.capitalize(), act.capitalize()]
+    sess = onnx_session(path)
+    for batch in (X, X[:1]):  # batched and single query (dynamic batch axis)
+        got = sess.run(None, {"windows": batch})[0]
+        with torch.inference_mode():
+            ref = torch.softmax(clf.network_(torch.from_numpy(batch)), dim=1).numpy()
+        np.testing.assert_allclose(got, ref, atol=1e-5, rtol=0)
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta["cell_activation"] == act and meta["classes"] == "0,1,2"
+    with pytest.raises(OutputExistsError):
+        export_onnx(clf, path)
+
+
+def test_regressor_onnx_matches_pytorch(tmp_path: Path) -> None:
+    X, _ = _windows(50, c=3)
+    y = 40.0 * X[:, -1, 0] + 7.0
+    reg = LSTMRegressor(epochs=2, feature_names=["theta", "x", "V"]).fit(X, y)
+    sess = onnx_session(export_onnx(reg, tmp_path / "r.onnx"))
+    got = sess.run(None, {"windows": X})[0][:, 0]
+    np.testing.assert_allclose(got, reg.predict(X), atol=1e-5 * 40, rtol=1e-5)
+
+
+def test_export_command(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from roadsurface.cli import app
+
+    X, y = _windows(40)
+    LSTMClassifier(hidden_sizes=(6,), epochs=1, patience=None).fit(X, y).save(tmp_path / "m")
+    out = tmp_path / "m.onnx"
+    res = CliRunner().invoke(app, ["export", str(tmp_path / "m"), "--format", "onnx", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "max difference" in res.output and out.stat().st_size > 0
+    res = CliRunner().invoke(app, ["export", str(tmp_path / "m"), "--out", str(out)])
+    assert res.exit_code == 2 and "exists" in res.output
+    res = CliRunner().invoke(app, ["export", str(tmp_path / "missing"), "--out", str(tmp_path / "x.onnx")])
+    assert res.exit_code == 2 and "not a saved model" in " ".join(res.output.split())
