@@ -22,12 +22,15 @@ alongside it, interleaved so machine noise hits both):
    thesis's 0.544 ms.
 5. Batched throughput (windows per second), PyTorch and ONNX Runtime.
 
-The synthetic set mimics the thesis's protocol: 134 runs (ice / wet / dry)
+The synthetic sets follow the thesis's protocol: 134 runs (ice / wet / dry)
 of 280 samples at 10 Hz -> 36,314 windows of 10 x 15, a run-wise 90/10
-split, eq. 5.1 normalisation fitted on the training runs. Its channels follow
-a crude vehicle model (lateral and longitudinal acceleration saturating at
-mu g, wheel slip growing as mu falls, noise on every channel), so a window
-with little excitation is ambiguous and accuracy stays below 100 %.
+split, eq. 5.1 normalisation fitted on the training runs. ``templates``
+(default, :func:`template_runs`) gives each surface a pattern whose strength
+varies per run, so weak runs are ambiguous and accuracy stays below 100 %.
+``vehicle`` (:func:`synthetic_runs`) follows a crude vehicle model; its
+surface signal is so subtle that the thesis preset (L1 1e-4 with Adam, dropout
+0.5) drives the input kernels to zero and stays at chance, which makes it
+useless as a target.
 """
 
 from __future__ import annotations
@@ -56,7 +59,8 @@ TABLE_5_7 = (130, 30, 125, 115)
 G = 9.80665
 
 
-def synthetic_runs(n_runs: int = 134, n_samples: int = 280, seed: int = 0) -> list[Run]:
+def synthetic_runs(n_runs: int = 134, n_samples: int = 280, seed: int = 0, noise: float = 1.0,
+                   excitation: float = 1.0) -> list[Run]:
     """Thesis-sized synthetic runs with surface-dependent dynamics (see module docstring)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n_samples) * 0.1
@@ -65,9 +69,9 @@ def synthetic_runs(n_runs: int = 134, n_samples: int = 280, seed: int = 0) -> li
         surface = ("ice", "wet", "dry")[k % 3]
         mu = {"ice": 0.1, "wet": 0.5, "dry": 0.9}[surface] * rng.uniform(0.85, 1.15)
         v = rng.uniform(30, 200) / 3.6 * (1 + 0.15 * np.sin(2 * np.pi * t / rng.uniform(8, 30) + rng.uniform(0, 6)))
-        steer_rw = rng.uniform(0.0, 0.06) * (np.sin(2 * np.pi * rng.uniform(0.05, 0.5) * t + rng.uniform(0, 6))
+        steer_rw = excitation * rng.uniform(0.0, 0.06) * (np.sin(2 * np.pi * rng.uniform(0.05, 0.5) * t + rng.uniform(0, 6))
                                              + 0.5 * np.sin(2 * np.pi * rng.uniform(0.1, 1.0) * t))
-        torque = rng.uniform(0, 1500) * np.sin(2 * np.pi * rng.uniform(0.03, 0.3) * t + rng.uniform(0, 6))
+        torque = excitation * rng.uniform(0, 1500) * np.sin(2 * np.pi * rng.uniform(0.03, 0.3) * t + rng.uniform(0, 6))
         ay_d = v**2 * steer_rw / 2.7
         ax_d = torque / (1400 * 0.31)
         ay = mu * G * np.tanh(ay_d / (mu * G))
@@ -99,9 +103,34 @@ def synthetic_runs(n_runs: int = 134, n_samples: int = 280, seed: int = 0) -> li
         data = {"time": t}
         for name in CHANNEL_NAMES:
             sd = next(v for key, v in scale.items() if name.startswith(key))
-            data[name] = cols[name] + rng.normal(0, sd, n_samples)
+            data[name] = cols[name] + rng.normal(0, sd * noise, n_samples)
         runs.append(Run(RunMetadata(f"syn{k:03d}", surface=surface, split="trainval", source="synthetic"),
                         pd.DataFrame(data)))
+    return runs
+
+
+def template_runs(n_runs: int = 134, n_samples: int = 280, seed: int = 0, strength: tuple[float, float] = (0.1, 1.0)) -> list[Run]:
+    """Thesis-sized runs of controlled difficulty: a per-surface pattern of weak, run-specific strength.
+
+    Channel ``c`` of a run on surface ``s`` is ``a (m[s, c] + sin(w[s, c] t + phi)) + b + noise``
+    with ``a`` drawn per run from ``strength`` (weak runs are ambiguous), a run offset ``b`` and
+    unit white noise; ``m``, ``w`` are fixed per surface and channel. Not physics: a set on which
+    the thesis's regularised network does learn (compare :func:`synthetic_runs`).
+    """
+    rng = np.random.default_rng(seed)
+    fixed = np.random.default_rng(1234)
+    m = fixed.normal(size=(3, 15))
+    w = fixed.uniform(0.2, 1.5, size=(3, 15))
+    t = np.arange(n_samples) * 0.1
+    runs = []
+    for k in range(n_runs):
+        s = k % 3
+        a = rng.uniform(*strength)
+        x = a * (m[s] + np.sin(w[s] * t[:, None] * 10 + rng.uniform(0, 2 * np.pi, 15)))
+        x = x + rng.normal(0, 0.5, 15) + rng.normal(0, 1.0, (n_samples, 15))
+        data = {"time": t, **{name: x[:, c] for c, name in enumerate(CHANNEL_NAMES)}}
+        runs.append(Run(RunMetadata(f"tpl{k:03d}", surface=("ice", "wet", "dry")[s], split="trainval",
+                                    source="synthetic"), pd.DataFrame(data)))
     return runs
 
 
@@ -146,6 +175,9 @@ def first_reach(history: dict[str, list[float]], target: float) -> tuple[int | N
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=Path, help="Run folder to use instead of the synthetic set.")
+    ap.add_argument("--synthetic", choices=("templates", "vehicle"), default="templates",
+                    help="Synthetic set: 'templates' (default; the thesis preset learns on it) or "
+                    "'vehicle' (a crude vehicle model; too subtle: the thesis preset stays at chance).")
     ap.add_argument("--thesis-epochs", type=int, default=2, help="Epochs of the thesis preset actually trained.")
     ap.add_argument("--timing-batches", type=int, default=60, help="Batches timed per epoch estimate.")
     ap.add_argument("--threads", type=int, default=2, help="Torch threads.")
@@ -163,8 +195,9 @@ def main(argv: list[str] | None = None) -> int:
         run_set = list(read_runs(args.runs))
         source = str(args.runs)
     else:
-        run_set = synthetic_runs(n_runs=24 if args.quick else 134, n_samples=120 if args.quick else 280)
-        source = "synthetic"
+        make = template_runs if args.synthetic == "templates" else synthetic_runs
+        run_set = make(n_runs=24 if args.quick else 134, n_samples=120 if args.quick else 280)
+        source = f"synthetic ({args.synthetic})"
     data = protocol_datasets(run_set, method="thesis", val_fraction=0.1, seed=0)
     Xtr, ytr = data.train.X, data.train.surface
     Xva, yva = data.val.X, data.val.surface

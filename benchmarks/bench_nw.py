@@ -10,7 +10,7 @@ runs.
 Measured in one process, so ratios are meaningful on a busy machine:
 
 * ours: ``NadarayaWatsonClassifier(bandwidth=0.505, n_neighbors=10)`` with each
-  backend - single-query latency (one ``predict_mu`` call per query; median
+  backend (``pca`` is what ``backend="auto"`` picks at this size) - single-query latency (one ``predict_mu`` call per query; median
   and 10th percentile over the queries) and batched cost per query (one call
   on all queries);
 * the literal max-heap reference (Algorithm 4, what the thesis ran) on a few
@@ -42,11 +42,15 @@ from typing import Any
 
 import numpy as np
 
+from roadsurface.data.surfaces import MuToSurface
 from roadsurface.models.nadaraya_watson import NadarayaWatsonClassifier
 
 THESIS_S_PER_QUERY = 0.218  # Sec. 5.4, Table 5.10
 SIGMA, K = 0.505, 10
 WINDOW, CHANNELS = 10, 15
+# Cheaper graph for the growth runs (a 360,000-point graph with the defaults,
+# M = 24 / ef_construction = 200, takes ~2 min to build on a busy 2-core machine).
+HNSW_GROWTH_OPTIONS = {"M": 16, "ef_construction": 100, "ef": 256}
 
 
 def log(msg: str) -> None:
@@ -110,7 +114,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
     log(f"scale {scale}x: {len(X):,} training windows {X.shape[1:]}, {len(Q):,} queries "
         f"(data {time.perf_counter() - t0:.1f} s)")
     n_single = args.single if scale == 1 else max(20, args.single // 4)
-    n_batch = len(Q) if scale <= 10 else min(len(Q), 256)
+    n_batch = len(Q) if scale == 1 else 256
     q_single = Q[:: max(1, len(Q) // n_single)][:n_single]
     q_batch = Q[:n_batch]
     out: dict[str, Any] = {"n_train": int(len(X)), "backends": {}}
@@ -122,8 +126,10 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
     exact_idx = None
     exact_mu = exact_surface = None
     for name in backends:
+        opts = HNSW_GROWTH_OPTIONS if (name == "hnsw" and scale > 1) else None
         t = time.perf_counter()
-        clf = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend=name).fit(X, y)
+        clf = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend=name,
+                                       backend_options=opts).fit(X, y)
         fit_s = time.perf_counter() - t
         entry: dict[str, Any] = {"fit_s": fit_s}
         slow = name == "sklearn"  # a ball tree in 150 dimensions: measure on fewer queries
@@ -132,7 +138,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
         entry["batch"] = batched(clf.predict_mu, qb_, repeats=1 if slow or scale > 1 else 2)
         _, idx = clf.backend_.kneighbors(qb_.reshape(len(qb_), -1).astype(np.float64), K)
         mu = clf.predict_mu(qb_)
-        surface = clf.predict(qb_)
+        surface = MuToSurface()(mu)
         if exact_idx is None:
             exact_idx, exact_mu, exact_surface = idx, mu, surface
             entry["reference_for_agreement"] = True
@@ -143,6 +149,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
         entry["max_abs_mu_diff"] = float(np.max(np.abs(mu - exact_mu[:m])))
         extra = ""
         if name == "hnsw":
+            entry["options"] = opts or "defaults"
             entry["n_components"] = int(clf.backend_.n_components_)
             extra = f" (approximate, graph on p={entry['n_components']})"
         if name == "pca":
@@ -285,7 +292,8 @@ def figure(res: dict[str, Any], path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scales", default="1,10", help="training-set multiples of 36,046 (default 1,10)")
-    p.add_argument("--single", type=int, default=200, help="queries for single-query latency at 1x")
+    p.add_argument("--single", type=int, default=200, help="queries for single-query latency at 1x "
+                   "(a quarter of them, at least 20, at larger scales; batches there use 256 queries)")
     p.add_argument("--heap-queries", type=int, default=3)
     p.add_argument("--kernelreg-queries", type=int, default=5)
     p.add_argument("--hnsw-max-scale", type=int, default=10)

@@ -35,9 +35,9 @@ STAGES = {
 
 def pendulum_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Folder for results.json, report.md, figures, data and models."),
-    quick: bool = typer.Option(False, "--quick", help="Train the LSTM for 3 epochs instead of 100 (< 1 min in all)."),
+    quick: bool = typer.Option(False, "--quick", help="Train the LSTM for 2 epochs instead of 100 (< 1 min in all)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing results.json (and models) in --out."),
-    epochs: int | None = typer.Option(None, "--epochs", min=1, help="LSTM epochs (default 100, or 3 with --quick)."),
+    epochs: int | None = typer.Option(None, "--epochs", min=1, help="LSTM epochs (default 100, or 2 with --quick)."),
     nw_reading: ThresholdReading = typer.Option(
         ThresholdReading.squared, "--nw-reading",
         help="Which reading of the threshold 0.63 is reported as nadaraya_watson: 'squared' (Algorithm 3: "
@@ -88,7 +88,8 @@ def pendulum_cmd(
 
             result = run_study(config, Path(tmp) / "models", progress=progress)
             with user_errors():
-                res = write_outputs(result, out, force=force)
+                res = write_outputs(result, out, force=force, command=_command_line(
+                    out, quick, force, epochs, nw_reading.value, seed, threads))
     except SimulationError as exc:
         fail(f"simulation failed: {exc}", EXIT_FAILED)
     console.print(f"[bold]RMSE [N][/] (baseline training mean {res['baseline_mean_rmse']:.3f}):")
@@ -100,6 +101,20 @@ def pendulum_cmd(
             f"{r['storage_bytes'] / 1000:.1f} KB, {r['mean_predict_seconds'] * 1e3:.3f} ms/query{extra})"
         )
     console.print(f"Wrote {out / RESULTS_FILE} and {out / 'report.md'}")
+
+
+def _command_line(
+    out: Path, quick: bool, force: bool, epochs: int | None, nw_reading: str, seed: int, threads: int
+) -> str:
+    """The command as a user would type it (recorded in results.json)."""
+    parts = ["roadsurface", "pendulum"]
+    parts += ["--quick"] if quick else []
+    parts += ["--force"] if force else []
+    parts += [f"--epochs {epochs}"] if epochs else []
+    parts += [f"--nw-reading {nw_reading}"] if nw_reading != "squared" else []
+    parts += [f"--seed {seed}"] if seed else []
+    parts += [f"--threads {threads}"] if threads != 1 else []
+    return " ".join([*parts, "--out", str(out)])
 
 
 def register(app: typer.Typer) -> None:

@@ -269,9 +269,9 @@ def simulate_cached(
         )
     if not simulated:
         raise PipelineError("no run could be simulated")
-    if marker.exists():
-        marker.unlink()
-    write_runs(simulated, root, force=True)
+    if root.exists():  # an older or interrupted simulation under this key: start the folder afresh
+        shutil.rmtree(root)
+    write_runs(simulated, root)
     write_json(
         marker,
         {
@@ -410,18 +410,30 @@ def ordered_run_infos(runs: Sequence[Run]) -> list[RunInfo]:
 
 
 def training_coverage(runs: Sequence[Run]) -> dict[str, Any]:
-    """Per maneuver in the training runs: the surfaces and the target-speed range (km/h)."""
-    cov: dict[str, Any] = {}
+    """What the training runs cover, per maneuver: surfaces and target-speed ranges (km/h).
+
+    ``{maneuver: {"surfaces": [...], "speed_kmh": [lo, hi] | None,
+    "by_surface": {surface: [lo, hi] | None}}}``; the report's closing note
+    uses it to say whether a test run's maneuver, or its speed on its surface,
+    was ever trained.
+    """
+    speeds: dict[str, dict[str, list[float]]] = {}
     for r in runs:
-        m = r.meta.maneuver or "unknown"
-        c = cov.setdefault(m, {"surfaces": set(), "speeds": []})
-        if r.meta.surface:
-            c["surfaces"].add(r.meta.surface)
+        by = speeds.setdefault(r.meta.maneuver or "unknown", {})
+        lst = by.setdefault(r.meta.surface or "unknown", [])
         if r.meta.target_speed_kmh is not None:
-            c["speeds"].append(float(r.meta.target_speed_kmh))
+            lst.append(float(r.meta.target_speed_kmh))
+
+    def span(v: list[float]) -> list[float] | None:
+        return [min(v), max(v)] if v else None
+
     return {
-        m: {"surfaces": sorted(c["surfaces"]), "speed_kmh": [min(c["speeds"]), max(c["speeds"])] if c["speeds"] else None}
-        for m, c in sorted(cov.items())
+        m: {
+            "surfaces": sorted(by),
+            "speed_kmh": span([x for v in by.values() for x in v]),
+            "by_surface": {surf: span(v) for surf, v in sorted(by.items())},
+        }
+        for m, by in sorted(speeds.items())
     }
 
 
@@ -626,16 +638,22 @@ def load_saved(folder: str | Path) -> tuple[Any, Normaliser, dict[str, Any], dic
 
 
 class StageTimer:
-    """Wall time of each named stage, printed as it ends."""
+    """Wall time of each named stage; a numbered header as it starts, its time as it ends.
 
-    def __init__(self, console: Console) -> None:
+    (Stages show their own Rich / tqdm progress bars; a live overall bar
+    around them would clash with those, so the overall count is in the header.)
+    """
+
+    def __init__(self, console: Console, total: int | None = None) -> None:
         self.console = console
+        self.total = total
         self.seconds: dict[str, float] = {}
 
     @contextmanager
     def stage(self, name: str, what: str = "") -> Iterator[None]:
         """Time the enclosed block as stage ``name``."""
-        self.console.rule(f"[bold]{name}[/] {what}".strip())
+        count = f"[{len(self.seconds) + 1}/{self.total}] " if self.total else ""
+        self.console.rule(f"{count}[bold]{name}[/] {what}".strip())
         t0 = time.perf_counter()
         yield
         self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
@@ -685,7 +703,7 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
     if opts.normalisation not in NORMALISE_METHODS:
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {opts.normalisation!r}")
     _check_out_dir(out, opts.force, MODEL_NAMES)
-    timer = StageTimer(con)
+    timer = StageTimer(con, total=8)
 
     with timer.stage("catalog"):
         catalog = Catalog.load(opts.catalog)

@@ -329,6 +329,26 @@ def table_5_9(results: Mapping[str, Any]) -> str:
     return _table(header, rows)
 
 
+def table_run_times(results: Mapping[str, Any]) -> str:
+    """Mean single-query prediction time per test run, ours and the thesis's (Sections 5.2, 5.3 text)."""
+    names = list(results["summary"])
+    header = ["Test simulation"]
+    for name in names:
+        header.append(f"{model_label(name, results['models'][name])}: ours")
+        if results["models"][name].get("thesis_model"):
+            header.append("thesis")
+    rows = []
+    for r in results["runs"]:
+        row = [r["title"]]
+        for name in names:
+            m = r["models"][name]
+            row.append(fmt_seconds(m["mean_predict_seconds"]))
+            if results["models"][name].get("thesis_model"):
+                row.append(fmt_seconds(m["thesis_mean_predict_seconds"]))
+        rows.append(row)
+    return _table(header, rows)
+
+
 def table_5_10(results: Mapping[str, Any]) -> str:
     """Table 5.10 in Markdown: overall accuracy and costs, ours and the thesis's."""
     names = list(results["summary"])
@@ -395,13 +415,18 @@ def shortfall_notes(results: Mapping[str, Any]) -> list[str]:
             if coverage and cov is None:
                 why.append("its maneuver is not among the training runs")
                 fix.append(f"add {MANEUVER_TITLES.get(r['maneuver'], r['maneuver'])} runs (or maneuvers with the same throttle/brake/steer inputs) to training")
-            elif cov and r["target_speed_kmh"] is not None:
-                lo, hi = cov["speed_kmh"]
-                if not (lo <= r["target_speed_kmh"] <= hi):
-                    why.append(f"its target speed {r['target_speed_kmh']:g} km/h is outside the trained {lo:g}-{hi:g} km/h")
-                    fix.append("add training runs at neighbouring speeds")
-                if r["surface"] and r["surface"] not in cov.get("surfaces", []):
-                    why.append(f"this maneuver was never trained on {r['surface']}")
+            elif cov:
+                surf = r["surface"]
+                if surf and surf not in cov.get("surfaces", []):
+                    why.append(f"this maneuver was never trained on {surf}")
+                    fix.append(f"add {surf} runs of this maneuver to training")
+                else:
+                    span = (cov.get("by_surface") or {}).get(surf) or cov.get("speed_kmh")
+                    v = r["target_speed_kmh"]
+                    if span and v is not None and not (span[0] <= v <= span[1]):
+                        where_s = f" on {surf}" if cov.get("by_surface") else ""
+                        why.append(f"its target speed {v:g} km/h is outside the trained {span[0]:g}-{span[1]:g} km/h{where_s}")
+                        fix.append("add training runs at neighbouring speeds")
             if name.startswith("lstm") and mdoc.get("hyperparameters", {}).get("preset") == "fast":
                 fix.append("train the `thesis` preset (100 epochs)")
             if name.startswith("nadaraya_watson") and not name.endswith("tuned"):
@@ -575,6 +600,8 @@ def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[
         "the LSTM as a Keras file). The single-query time answers each test query on its own, as the "
         "thesis timed it; the batched time is one call over all queries divided by their number.", "",
         "![Costs](figures/costs.png)", "",
+        "### Mean prediction time per query, per test run", "",
+        table_run_times(results), "",
         "## Confusion matrices", "",
     ]
     for name in names:

@@ -93,6 +93,9 @@ class TrainingPreset:
         Stop after this many epochs without a better validation score and
         restore the best weights; ``None`` trains all epochs and keeps the
         final weights (Keras's behaviour in the thesis).
+    grad_clip : float or None
+        Clip the global gradient norm to this value (None: no clipping, as
+        Keras's default).
     """
 
     epochs: int
@@ -100,6 +103,7 @@ class TrainingPreset:
     learning_rate: float
     schedule: str = "constant"
     patience: int | None = None
+    grad_clip: float | None = None
 
 
 PRESETS: dict[str, TrainingPreset] = {
@@ -458,7 +462,7 @@ class _LSTMBase(BaseEstimator):
             raise ValueError(f"learning_rate must be > 0, got {lr}")
         if patience is not None and patience < 1:
             raise ValueError(f"patience must be >= 1 or None, got {patience}")
-        return TrainingPreset(epochs, batch, lr, p.schedule, patience)
+        return TrainingPreset(epochs, batch, lr, p.schedule, patience, p.grad_clip)
 
     def _check_params(self) -> tuple[int, ...]:
         sizes = tuple(int(h) for h in self.hidden_sizes)
@@ -614,6 +618,8 @@ class _LSTMBase(BaseEstimator):
                         loss = loss + l1 * sum(k.abs().sum() for k in kernels)
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
+                    if train.grad_clip is not None:
+                        nn.utils.clip_grad_norm_(net.parameters(), train.grad_clip)
                     opt.step()
                     if sched is not None:
                         sched.step()

@@ -59,8 +59,6 @@ from .friction import (
     FrictionCoefficients,
     FrictionSchedule,
     constant_coefficients,
-    static_friction,
-    stribeck_friction,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -286,16 +284,6 @@ def _mode_friction(
     if mode is Mode.STUCK:
         return -drive_force(state, voltage, p)
     return -mu.mu_s * f_n * (1.0 if mode is Mode.BREAK_FORWARD else -1.0)
-
-
-def friction_force(
-    state: FloatArray, voltage: float, mu: FrictionCoefficients, p: PendulumParams, band: float = DEFAULT_STICK_BAND
-) -> float:
-    """Friction [N] at one state, choosing the regime from the state (eqs. 3.20, 3.23)."""
-    v = float(state[X_DOT])
-    if abs(v) >= band:
-        return float(stribeck_friction(v, mu.mu_c, mu.mu_s, p.normal_force, p.v_s, p.gamma, p.epsilon))
-    return float(static_friction(drive_force(state, voltage, p), mu.mu_s, p.normal_force))
 
 
 def _band_mode(state: FloatArray, voltage: float, mu: FrictionCoefficients, p: PendulumParams) -> Mode:

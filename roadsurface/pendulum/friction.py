@@ -181,8 +181,8 @@ def stribeck_friction(
 
     Examples
     --------
-    >>> float(stribeck_friction(1e-9, 0.04, 0.08, 10.0, 0.1, 2, 3.0)) # ~ -mu_s F_N
-    -0.8000000029999999
+    >>> round(float(stribeck_friction(1e-9, 0.04, 0.08, 10.0, 0.1, 2, 3.0)), 6)  # ~ -mu_s F_N
+    -0.8
     """
     v = np.asarray(x_dot, dtype=float)
     level = np.asarray(mu_c) + (np.asarray(mu_s) - np.asarray(mu_c)) * np.exp(-((np.abs(v) / v_s) ** gamma))

@@ -263,14 +263,20 @@ def report_markdown(result: StudyResult, res: dict[str, Any]) -> str:
         "* Prediction time: each of the test queries predicted alone, mean wall time; storage: bytes of "
         "the saved model folder.",
         "",
-        f"Study wall time: {setup['study_seconds']:.1f} s.",
+        f"Study wall time: {setup['study_seconds']:.1f} s"
+        + (f"; command: `{res['command']}`." if res.get("command") else "."),
         "",
     ]
     return "\n".join(lines)
 
 
-def write_outputs(result: StudyResult, out_dir: str | Path, force: bool = False) -> dict[str, Any]:
+def write_outputs(
+    result: StudyResult, out_dir: str | Path, force: bool = False, command: str | None = None
+) -> dict[str, Any]:
     """Write every output of ``result`` into ``out_dir``; return the results dict.
+
+    ``command`` (the command line that ran the study) is recorded in
+    ``results.json`` and the report.
 
     The models saved by :func:`~.study.run_study` under ``result.models_dir``
     are moved to ``out_dir/models``.
@@ -279,6 +285,8 @@ def write_outputs(result: StudyResult, out_dir: str | Path, force: bool = False)
     check_writable(out / RESULTS_FILE, force)
     out.mkdir(parents=True, exist_ok=True)
     res = result.as_dict()
+    if command:
+        res = {"command": command, **res}
     for channel, fname in MEASUREMENT_FIGURES.items():
         _save_figure(measurement_figure(result, channel), out / fname, force=True)
     for name, fname in ESTIMATE_FIGURES.items():

@@ -129,8 +129,8 @@ class StudyConfig:
 
     @classmethod
     def quick_config(cls, **overrides: Any) -> StudyConfig:
-        """The ``--quick`` settings: all data, 3 LSTM epochs (well under a minute)."""
-        return replace(cls(lstm_epochs=3, quick=True), **overrides)
+        """The ``--quick`` settings: all data, 2 LSTM epochs (well under a minute)."""
+        return replace(cls(lstm_epochs=2, quick=True), **overrides)
 
     def radius_for(self, reading: str) -> float:
         """``NadarayaWatsonRegressor.radius`` (a Euclidean distance) for a threshold reading."""

@@ -8,7 +8,11 @@ state, or speeds no car reaches) is frozen, reported by id with its state in
 splits the runs over worker processes.
 
 The driver acts every ``driver.update_period_s`` (10 ms); its open-loop
-programs are interpolated linearly between its samples at every step.
+programs are interpolated linearly between its samples at every step. When
+the car's sideslip exceeds 25 deg or it rolls backwards (a spin), a driver who
+controls the speed lifts off and brakes fully (the ABS keeps the wheels
+turning) until the sideslip is below 10 deg and the car moves forward again;
+open-loop pedal programs are left alone.
 Outputs are filtered and decimated to 10 Hz by :mod:`.sampling`.
 """
 
@@ -53,7 +57,7 @@ from .maneuvers import PATH_STEP_M, ManeuverPlan, plan_maneuver
 from .noise import SensorNoise
 from .road import Road
 from .sampling import TriangleDecimator
-from .tyre import TyreParams, default_tyre, friction_scale, read_tir
+from .tyre import TyreParams, default_tyre, friction_scale, read_tir, rolling_resistance_moment
 from .vehicle import G, VehicleParams, default_vehicle
 
 FloatArray = npt.NDArray[np.float64]
@@ -65,6 +69,8 @@ DT = 0.001  # s, integration step
 SAMPLE_PERIOD_S = 0.1  # s, output period
 MAX_SPEED_M_S = 150.0  # beyond this a run is declared unstable
 MAX_WHEEL_SPEED = 1500.0  # rad/s
+LOST_SIDESLIP_RAD = np.deg2rad(25.0)  # the speed-controlling driver gives up beyond this sideslip ...
+RECOVERED_SIDESLIP_RAD = np.deg2rad(10.0)  # ... and resumes below this one
 
 # Columns of the 1 kHz quantities that are filtered (names of the output columns).
 _FILTERED: tuple[str, ...] = (
@@ -141,15 +147,23 @@ def _cruise_throttle(model: Model, state: VehicleState) -> FloatArray:
     f_res = _resistance(model, state.vx)
     w_c = 0.5 * (state.omega[:, 0] + state.omega[:, 1])
     g = ptr.gear_ratio(v.powertrain, state.gear)
-    torque = f_res * model.tyre.unloaded_radius / (g * v.powertrain.driveline_efficiency)
+    torque = f_res * _drive_radius(model) / (g * v.powertrain.driveline_efficiency)
     return ptr.throttle_for_torque(v.powertrain, g * w_c, torque)
 
 
+def _drive_radius(model: Model) -> float:
+    """Loaded radius of a front tyre at its static load (m): the lever arm of the driving force."""
+    return float(model.tyre.unloaded_radius - model.geo.fz_static[0] / model.tyre.vertical_stiffness)
+
+
 def _resistance(model: Model, vx: FloatArray) -> FloatArray:
-    """The driver's estimate of drag plus rolling resistance (N)."""
+    """The driver's estimate of drag plus rolling resistance (N) on a straight at speed ``vx``."""
     a = model.vehicle.aero
-    m = model.vehicle.body.mass_kg
-    return 0.5 * a.air_density_kg_m3 * a.drag_coefficient * a.frontal_area_m2 * vx * np.abs(vx) + 0.012 * m * G * np.tanh(vx)
+    fz = model.geo.fz_static
+    r_l = model.tyre.unloaded_radius - fz / model.tyre.vertical_stiffness
+    m_rr = rolling_resistance_moment(model.tyre, fz[None, :], np.asarray(vx, dtype=np.float64)[:, None])
+    rolling = -(m_rr / r_l[None, :]).sum(axis=1)
+    return 0.5 * a.air_density_kg_m3 * a.drag_coefficient * a.frontal_area_m2 * vx * np.abs(vx) + rolling
 
 
 def simulate_plans(
@@ -212,7 +226,7 @@ def simulate_plans(
 
     # --- initial state -------------------------------------------------------------------
     v0 = np.array([p.initial_speed_m_s for p in plans])
-    s = steady_state(model, v0)
+    s = steady_state(model, v0, _resistance(model, v0))
     lst = linear_single_track(vehicle, model.tyre)
     steer_cfg = vehicle.steering
     wheelbase = vehicle.body.wheelbase_m
@@ -231,6 +245,8 @@ def simulate_plans(
 
     # controller states
     integral = np.zeros(n)
+    lost = np.zeros(n, dtype=bool)
+    r_drive = _drive_radius(model)
     s.throttle = np.where(v0 > 0, _cruise_throttle(model, s), 0.0)
     integral[:] = 0.0
     throttle_ff0 = s.throttle.copy()
@@ -287,17 +303,24 @@ def simulate_plans(
             f_des = vehicle.body.mass_kg * a_des + _resistance(model, vx)
             w_c = 0.5 * (s.omega[:, 0] + s.omega[:, 1])
             g = ptr.gear_ratio(vehicle.powertrain, s.gear)
-            torque = f_des * model.tyre.unloaded_radius / (g * vehicle.powertrain.driveline_efficiency)
+            torque = f_des * r_drive / (g * vehicle.powertrain.driveline_efficiency)
             w_e = np.maximum(g * w_c, vehicle.powertrain.idle_speed_rad_s)
             thr_pi = ptr.throttle_for_torque(vehicle.powertrain, w_e, torque)
-            f_coast = -np.interp(w_e, vehicle.powertrain.engine_speed_rad_s, np.asarray(vehicle.powertrain.engine_drag_torque_Nm)) * g / model.tyre.unloaded_radius
+            f_coast = -np.interp(w_e, vehicle.powertrain.engine_speed_rad_s, np.asarray(vehicle.powertrain.engine_drag_torque_Nm)) * g / r_drive
             f_coast = np.where(g * w_c > vehicle.powertrain.idle_speed_rad_s, f_coast, 0.0)
             need_brake = np.maximum(f_coast - f_des, 0.0)
-            full_brake_force = 2 * (vehicle.brakes.torque_gain_front_Nm_per_MPa + vehicle.brakes.torque_gain_rear_Nm_per_MPa * 0.5) * vehicle.brakes.max_pressure_MPa / model.tyre.unloaded_radius
+            full_brake_force = 2 * (vehicle.brakes.torque_gain_front_Nm_per_MPa + vehicle.brakes.torque_gain_rear_Nm_per_MPa * 0.5) * vehicle.brakes.max_pressure_MPa / r_drive
             brk_pi = clip(need_brake / full_brake_force, 0.0, drv.max_brake_from_speed_control)
             brk_pi = np.where(need_brake > 0.03 * vehicle.body.mass_kg * G, brk_pi, 0.0)
             saturated = ((thr_pi >= 1.0) & (err > 0)) | ((a_des <= -8.0) & (err < 0)) | ((a_des >= max_accel) & (err > 0))
             integral = np.where(saturated, integral, integral + drv_dt * err)
+            # loss of control: lift off and brake hard until the car points where it goes again
+            beta = np.abs(np.arctan2(s.vy, np.abs(vx)))
+            lost = np.where((beta > LOST_SIDESLIP_RAD) | (vx < -1.0), True,
+                            np.where((beta < RECOVERED_SIDESLIP_RAD) & (vx > 0.0), False, lost))
+            integral = np.where(lost, 0.0, integral)
+            thr_pi = np.where(lost, 0.0, thr_pi)
+            brk_pi = np.where(lost, 1.0, brk_pi)
             op = open_pedal[:, jj]
             throttle_cmd = np.where(op, thr_prog[:, jj], thr_pi)
             brake_cmd = np.where(op, brk_prog[:, jj], brk_pi)

@@ -16,8 +16,8 @@
   driver's demand; in between it holds. The reference speed is the wheel
   centre's true forward speed (an ideal vehicle-speed estimate).
 * Traction control (on by default, for the same reason): an engine-torque
-  factor in [0, 1] integrates the driven wheels' excess slip over the middle of
-  ``(tcs_slip_resume, tcs_slip_limit)`` (:func:`tcs_factor`).
+  factor in [0, 1] from a PI controller of the larger driven-wheel slip
+  toward the middle of ``(tcs_slip_resume, tcs_slip_limit)`` (:func:`tcs_factor`).
   Its engine drag torque control (MSR) opens the throttle just enough to
   cancel engine braking while a driven wheel's slip is below
   ``-tcs_slip_limit`` (so engine braking cannot lock the front wheels on ice).
@@ -92,15 +92,29 @@ def torque_capacity(brakes: Brakes, pressure: FloatArray) -> FloatArray:
     return np.maximum(pressure, 0.0) * gains
 
 
-def tcs_factor(brakes: Brakes, factor: FloatArray, driven_slip_max: FloatArray, dt: float) -> FloatArray:
-    """Engine-torque factor of the traction control after one step.
+TCS_KI = 40.0  # 1/s per unit slip, integral gain of the traction control
+TCS_KP = 1.5  # per unit slip, proportional gain (damps the wheel-spin loop)
 
-    An integral controller on the larger driven-wheel slip toward the middle
-    of the band ``(tcs_slip_resume, tcs_slip_limit)``:
-    ``df/dt = 40 (s_target - s)``, limited to -5 /s (cut) and +2 /s (restore).
+
+def tcs_target(brakes: Brakes) -> float:
+    """Slip the traction control aims at: the middle of ``(tcs_slip_resume, tcs_slip_limit)``."""
+    return 0.5 * (brakes.tcs_slip_limit + brakes.tcs_slip_resume)
+
+
+def tcs_factor(brakes: Brakes, integral: FloatArray, driven_slip_max: FloatArray) -> FloatArray:
+    """Engine-torque factor in [0, 1]: PI control of the larger driven-wheel slip toward the target.
+
+    ``factor = I + KP (s_target - s)`` with the integral state ``I`` of
+    :func:`tcs_integral`; 1 (no intervention) when traction control is off.
     """
     if not brakes.tcs_enabled:
-        return np.ones_like(factor)
-    target = 0.5 * (brakes.tcs_slip_limit + brakes.tcs_slip_resume)
-    rate = clip(40.0 * (target - driven_slip_max), -5.0, 2.0)
-    return clip(factor + dt * rate, 0.0, 1.0)
+        return np.ones_like(integral)
+    return clip(integral + TCS_KP * (tcs_target(brakes) - driven_slip_max), 0.0, 1.0)
+
+
+def tcs_integral(brakes: Brakes, integral: FloatArray, driven_slip_max: FloatArray, dt: float) -> FloatArray:
+    """Integral state after one step: ``dI/dt = KI (s_target - s)``, limited to -5 /s and +2 /s, I in [0, 1]."""
+    if not brakes.tcs_enabled:
+        return np.ones_like(integral)
+    rate = clip(TCS_KI * (tcs_target(brakes) - driven_slip_max), -5.0, 2.0)
+    return clip(integral + dt * rate, 0.0, 1.0)

@@ -81,6 +81,7 @@ from .tyre import (
     TyreParams,
     cornering_stiffness,
     effective_rolling_radius,
+    longitudinal_stiffness,
     peak_friction,
     relaxation_lengths,
     rolling_resistance_moment,
@@ -193,7 +194,7 @@ class VehicleState:
     abs_active: FloatArray  # (n, 4) 1 while the ABS modulates that wheel, else 0
     gear: IntArray  # engaged gear, 1-based
     time_since_shift: FloatArray  # s
-    tcs_factor: FloatArray  # traction-control engine torque factor in [0, 1]
+    tcs_factor: FloatArray  # integral state of the traction control's engine-torque factor, in [0, 1]
     steer_sw: FloatArray  # steering-wheel angle (rad)
     steer_rate: FloatArray  # rad/s
     throttle: FloatArray  # actual throttle position [0, 1]
@@ -367,13 +368,16 @@ def step(
     # --- powertrain ------------------------------------------------------------------
     w_carrier = 0.5 * (s.omega[:, FRONT_LEFT] + s.omega[:, FRONT_RIGHT])
     kin_slip = (s.omega * r_e - v_cx) / np.maximum(np.abs(v_cx), wh.min_slip_speed_m_s)
-    throttle_eff = throttle_cmd * s.tcs_factor
+    driven_slip = np.maximum(kin_slip[:, FRONT_LEFT], kin_slip[:, FRONT_RIGHT])
+    throttle_eff = throttle_cmd * brk.tcs_factor(v.brakes, s.tcs_factor, driven_slip)
+    g = ptr.gear_ratio(pt, s.gear)
     if v.brakes.tcs_enabled:
         # engine drag torque control (MSR): no engine braking while a driven wheel locks up
-        w_turbine = ptr.gear_ratio(pt, s.gear) * w_carrier
-        zero_torque = ptr.throttle_for_torque(pt, np.maximum(w_turbine, pt.idle_speed_rad_s), np.zeros(n))
         dragging = np.minimum(kin_slip[:, FRONT_LEFT], kin_slip[:, FRONT_RIGHT]) < -v.brakes.tcs_slip_limit
-        throttle_eff = np.where(dragging, np.maximum(throttle_eff, zero_torque), throttle_eff)
+        if dragging.any():
+            w_turbine = np.maximum(g * w_carrier, pt.idle_speed_rad_s)
+            zero_torque = ptr.throttle_for_torque(pt, w_turbine, np.zeros(n))
+            throttle_eff = np.where(dragging, np.maximum(throttle_eff, zero_torque), throttle_eff)
     t_carrier, w_engine, locked = ptr.driveline_torque(pt, w_carrier, s.gear, throttle_eff)
     drive = np.zeros((n, 4))
     drive[:, FRONT_LEFT] = 0.5 * t_carrier
@@ -381,7 +385,6 @@ def step(
 
     # --- wheel spin (explicit part, before brakes) -----------------------------------
     t_ext = m_rr - r_loaded * fx  # tyre torques about the wheel axis (N m)
-    g = ptr.gear_ratio(pt, s.gear)
     i_w_f = geo.inertia[FRONT_LEFT]
     j_sum = 2.0 * i_w_f + np.where(locked, pt.engine_inertia_kgm2 * g * g, 0.0)
     dwc = (t_carrier + t_ext[:, FRONT_LEFT] + t_ext[:, FRONT_RIGHT]) / j_sum
@@ -460,7 +463,7 @@ def step(
     new_gear = ptr.select_gear(pt, s.gear, w_carrier, throttle_cmd, s.time_since_shift)
     s.time_since_shift = np.where(new_gear != s.gear, 0.0, s.time_since_shift + dt)
     s.gear = new_gear
-    s.tcs_factor = brk.tcs_factor(v.brakes, s.tcs_factor, np.maximum(kin_slip[:, 0], kin_slip[:, 1]), dt)
+    s.tcs_factor = brk.tcs_integral(v.brakes, s.tcs_factor, driven_slip, dt)
 
     # --- steering-wheel torque ----------------------------------------------------------
     m_kl, m_kr = kingpin_moments(fx[:, :2], fy[:, :2], mz[:, :2], v.steering)
@@ -473,13 +476,30 @@ def step(
     )
 
 
-def steady_state(model: Model, speed_m_s: FloatArray) -> VehicleState:
-    """Cars driving straight at ``speed_m_s``, wheels rolling freely, in the cruise gear."""
+def steady_state(model: Model, speed_m_s: FloatArray, drive_force_n: FloatArray | None = None) -> VehicleState:
+    """Cars driving straight at ``speed_m_s``, wheels rolling freely, in the cruise gear.
+
+    With ``drive_force_n`` (total traction force holding the speed, N) the front
+    tyres start with the slip that transmits it and the rear tyres with the slip
+    that balances their rolling resistance (linear range, ``kappa = Fx / K_x``),
+    so the run starts without a transient.
+    """
     speed = np.asarray(speed_m_s, dtype=np.float64)
     n = len(speed)
     s = VehicleState.at_rest(n)
     s.vx = speed.copy()
-    r_e = effective_rolling_radius(model.tyre, model.geo.fz_static)
-    s.omega = speed[:, None] / r_e[None, :]
+    fz = model.geo.fz_static
+    r_e = effective_rolling_radius(model.tyre, fz)
+    kappa = np.zeros((n, 4))
+    if drive_force_n is not None:
+        k_x = longitudinal_stiffness(model.tyre, fz)
+        m_rr = rolling_resistance_moment(model.tyre, fz, np.ones(4))  # sign for forward rolling
+        r_l = model.tyre.unloaded_radius - fz / model.tyre.vertical_stiffness
+        moving = speed > 0.5
+        kappa[:, :2] = np.where(moving, 0.5 * np.asarray(drive_force_n), 0.0)[:, None] / k_x[None, :2]
+        kappa[:, 2:] = np.where(moving[:, None], (m_rr[2:] / r_l[2:] / k_x[2:])[None, :], 0.0)
+    sigma_k, _ = relaxation_lengths(model.tyre, fz)
+    s.deflection_long = kappa * sigma_k[None, :]
+    s.omega = speed[:, None] * (1.0 + kappa) / r_e[None, :]
     s.gear = ptr.cruise_gear(model.vehicle.powertrain, s.omega[:, 0])
     return s

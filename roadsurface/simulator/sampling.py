@@ -45,26 +45,48 @@ class TriangleDecimator:
         self.n_samples = int(n_samples)
         self.acc = np.zeros((n_runs, n_samples + 1, n_quantities))
         self.wsum = np.zeros(n_samples + 1)
+        # running sums over the current bin [k T, (k + 1) T): sum of v and of f v, f = (t - k T) / T
+        self._s0 = np.zeros((n_runs, n_quantities))
+        self._s1 = np.zeros((n_runs, n_quantities))
+        self._w0 = 0.0
+        self._w1 = 0.0
+        self._bin = 0
 
     @property
     def n_steps(self) -> int:
         """Steps needed to complete every sample (one period past the last)."""
         return self.n_samples * self.m
 
+    def _close_bin(self) -> None:
+        k = self._bin
+        if k < self.n_samples:
+            self.acc[:, k] += self._s0 - self._s1  # weights 1 - f
+            self.wsum[k] += self._w0 - self._w1
+            self.acc[:, k + 1] += self._s1  # weights f
+            self.wsum[k + 1] += self._w1
+        self._s0[:] = 0.0
+        self._s1[:] = 0.0
+        self._w0 = self._w1 = 0.0
+
     def add(self, i_step: int, values: FloatArray) -> None:
-        """Add the values of step ``i_step`` (time ``i_step * dt``)."""
+        """Add the values of step ``i_step`` (time ``i_step * dt``); steps must come in order."""
         k, r = divmod(i_step, self.m)
+        if k != self._bin:
+            self._close_bin()
+            self._bin = k
         if k >= self.n_samples:
             return
         f = r / self.m
-        w0 = 1.0 - f
-        self.acc[:, k] += w0 * values
-        self.wsum[k] += w0
+        self._s0 += values
+        self._w0 += 1.0
         if f > 0.0:
-            self.acc[:, k + 1] += f * values
-            self.wsum[k + 1] += f
+            self._s1 += f * values
+            self._w1 += f
 
     def result(self) -> FloatArray:
         """The filtered samples, shape ``(n_runs, n_samples, n_quantities)``."""
+        if self._w0 > 0:
+            self._close_bin()
+            self._bin += 1
         w = np.where(self.wsum[: self.n_samples] > 0, self.wsum[: self.n_samples], 1.0)
         return self.acc[:, : self.n_samples] / w[None, :, None]

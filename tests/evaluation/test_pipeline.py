@@ -119,7 +119,7 @@ def test_reproduce_cli_with_the_real_simulator_and_models(tmp_path):
 
     torch.set_num_threads(1)
     rows = ["split,surface,maneuver,target_speed_kmh,duration_s,queries"]
-    rows += [f"trainval,{surf},double_lane_change,{v},3," for surf in ("ice", "wet", "dry") for v in (60, 100)]
+    rows += [f"trainval,{surf},double_lane_change,{v},2," for surf in ("ice", "wet", "dry") for v in (60, 100)]
     rows += ["test,wet,side_drift,115,,61"]  # the thesis's 115 km/h Side Drift (Wet): 61 queries
     (tmp_path / "cat.csv").write_text("\n".join(rows) + "\n")
     out = tmp_path / "out"

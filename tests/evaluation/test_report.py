@@ -11,6 +11,7 @@ from roadsurface.evaluation.report import (
     fmt_duration,
     table_5_9,
     table_5_10,
+    table_run_times,
     write_report,
 )
 from roadsurface.evaluation.results import build_results
@@ -22,7 +23,8 @@ NAMES = ("lstm", "nadaraya_watson")
 @pytest.fixture
 def results(synth):
     evs = synth.synthetic_evaluations({"lstm": 0.95, "nadaraya_watson": 0.80, "nadaraya_watson_tuned": 1.0})
-    cov = {"double_lane_change": {"surfaces": ["dry", "wet"], "speed_kmh": [70.0, 200.0]}}
+    cov = {"double_lane_change": {"surfaces": ["dry", "ice", "wet"], "speed_kmh": [40.0, 200.0],
+                                  "by_surface": {"dry": [70.0, 200.0], "ice": [40.0, 120.0], "wet": [70.0, 200.0]}}}
     return build_results(evs, synth.thesis_test_infos(), {"cpu_model": "test cpu", "usable_cores": 2},
                          {"preset": "fast", "training_coverage": cov})
 
@@ -59,6 +61,8 @@ def test_tables_put_the_thesis_beside_ours(results):
     assert "1979/2143 = 92.35 %" in t10 or "1979/2143 = 92.34 %" in t10
     assert "1 h 39 min 18 s" in t10 and "4,361 KB" in t10 and "0.000544 s" in t10 and "0.218 s" in t10
     assert fmt_duration(59.5) == "59.5 s"
+    times = table_run_times(results)
+    assert "| 80 km/h Increasing Steer (Ice) |" in times and "0.000424 s" in times and "0.293 s" in times
 
 
 def test_closing_note_names_the_runs_that_fall_short(results):
@@ -69,6 +73,8 @@ def test_closing_note_names_the_runs_that_fall_short(results):
     line = next(ln for ln in note.splitlines() if "Nadaraya-Watson (sigma" in ln and "Rollover Steer" in ln)
     assert "against the thesis's 100.00 %" in line and "not among the training runs" in line
     assert "re-tune sigma and K" in line
+    dlc = next(ln for ln in note.splitlines() if "Nadaraya-Watson (sigma" in ln and "Double Lane Change" in ln)
+    assert "65 km/h is outside the trained 70-200 km/h on dry" in dlc and "neighbouring speeds" in dlc
     # a near-perfect model does not fall short anywhere
     assert not [ln for ln in note.splitlines() if ln.startswith("- **Nadaraya-Watson re-tuned")
                 and "against the thesis" in ln]

@@ -172,7 +172,8 @@ def test_same_seed_same_weights_other_seed_differs() -> None:
 
 def test_thesis_preset_is_the_papers_schedule() -> None:
     p = PRESETS["thesis"]
-    assert (p.epochs, p.batch_size, p.learning_rate, p.schedule, p.patience) == (100, 15, 1e-3, "constant", None)
+    assert (p.epochs, p.batch_size, p.learning_rate, p.schedule, p.patience, p.grad_clip) == (
+        100, 15, 1e-3, "constant", None, None)
     clf = LSTMClassifier(preset="thesis", epochs=3)
     assert clf.resolved_training().epochs == 3 and clf.resolved_training().batch_size == 15
     with pytest.raises(ValueError, match="preset"):

@@ -12,8 +12,12 @@ from typer.testing import CliRunner
 
 from roadsurface.cli import app
 from roadsurface.models import load_model
-from roadsurface.pendulum.datasets import TEST_INITIAL_STATE, make_windows
-from roadsurface.pendulum.report import ESTIMATE_FIGURES, MEASUREMENT_FIGURES, TRAINING_FRICTION_FIGURE
+from roadsurface.pendulum.datasets import TEST_INITIAL_STATE, load_saved_arrays, make_windows
+from roadsurface.pendulum.report import (
+    ESTIMATE_FIGURES,
+    MEASUREMENT_FIGURES,
+    TRAINING_FRICTION_FIGURE,
+)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -23,6 +27,7 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
     out = tmp_path_factory.mktemp("pendulum") / "study"
     result = CliRunner().invoke(app, ["pendulum", "--quick", "--out", str(out)])
     assert result.exit_code == 0, result.output
+    assert "RMSE" in result.output
     return out, json.loads((out / "results.json").read_text())
 
 
@@ -52,8 +57,7 @@ def test_both_estimators_beat_the_training_mean_baseline(quick_run: tuple[Path, 
 
 def test_datasets_are_24_by_500_and_the_baseline_is_recomputable(quick_run: tuple[Path, dict[str, Any]]) -> None:
     out, res = quick_run
-    with np.load(out / "datasets.npz", allow_pickle=False) as z:
-        d = {k: z[k] for k in z.files}
+    d = load_saved_arrays(out / "datasets.npz")
     assert d["train_raw"].shape == (24, 500, 3) and d["train_friction"].shape == (24, 500)
     assert d["train_states"].shape == (24, 500, 4) and d["test_raw"].shape == (500, 3)
     np.testing.assert_allclose(d["train_t"][0, [0, -1]], [0.001, 0.5])
@@ -71,9 +75,9 @@ def test_datasets_are_24_by_500_and_the_baseline_is_recomputable(quick_run: tupl
 
 def test_saved_models_reproduce_the_reported_rmse(quick_run: tuple[Path, dict[str, Any]]) -> None:
     out, res = quick_run
-    with np.load(out / "datasets.npz", allow_pickle=False) as z:
-        X, y, _ = make_windows(z["test_measured"], z["test_friction"], z["test_t"], 10)
-        fallback = float(z["train_friction"][:, 10:].mean())
+    z = load_saved_arrays(out / "datasets.npz")
+    X, y, _ = make_windows(z["test_measured"], z["test_friction"], z["test_t"], 10)
+    fallback = float(z["train_friction"][:, 10:].mean())
     lstm = load_model(out / "models" / "lstm")
     pred = lstm.predict(X.astype(np.float32))
     assert float(np.sqrt(np.mean((pred - y) ** 2))) == pytest.approx(res["lstm"]["rmse"], rel=1e-5)

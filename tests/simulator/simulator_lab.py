@@ -79,7 +79,7 @@ def dry_lab_cases() -> dict[str, tuple[ManeuverPlan, Road]]:
     cases["corner_25"] = (constant_steer(25.0, 13.0, 6.0), Road(0.9))
     # lateral limit: slow ramp steer at 60 km/h
     for mu in (0.1, 0.5, 0.9):
-        p = plan_maneuver("increasing_steer", 60 * KMH, mu, 16.0, start_s=1.0, rate_deg_s=12.0,
+        p = plan_maneuver("increasing_steer", 60 * KMH, mu, 14.0, start_s=1.0, rate_deg_s=14.0,
                           max_angle_deg=180.0)
         cases[f"limit_{mu}"] = (p, Road(mu))
     # straight braking with ABS (the default)
@@ -88,7 +88,10 @@ def dry_lab_cases() -> dict[str, tuple[ManeuverPlan, Road]]:
     cases["free_rolling"] = (hold_speed(30.0, 4.0), Road(0.9))
     cases["coast"] = (coast(30.0, 12.0), Road(0.9))
     cases["dlc_80"] = (plan_maneuver("double_lane_change", 80 * KMH, 0.9, 9.0), Road(0.9))
-    cases["acc_brake"] = (plan_maneuver("accelerate_and_brake", None, 0.9, 24.0), Road(0.9))
+    cases["acc_brake"] = (
+        plan_maneuver("accelerate_and_brake", None, 0.9, 14.0, throttle_ramp_s=5.0, brake_start_s=7.0),
+        Road(0.9),
+    )
     cases["inc_speed"] = (plan_maneuver("increasing_speed", None, 0.9, 14.0), Road(0.9))
     for mu in (0.1, 0.9):
         cases[f"sweep_{mu}"] = (plan_maneuver("sine_sweep_steer", 100 * KMH, mu, 12.0), Road(mu))

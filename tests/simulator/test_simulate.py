@@ -125,3 +125,16 @@ def test_mu_and_surface_follow_the_road_under_the_wheels() -> None:
     assert np.allclose(d["mu"][on_ice], 0.1) and set(d["surface"][on_ice]) == {0}
     assert np.allclose(d["mu"][d["x"] > 85.0], 0.9) and set(d["surface"][d["x"] > 85.0]) == {2}
     assert set(d["surface"][d["x"] < 35.0]) == {2}
+
+
+def test_parallel_jobs_give_the_same_runs_in_catalog_order() -> None:
+    cat = Catalog.from_records([
+        {"run_id": "a", "surface": "wet", "maneuver": "rollover_steer", "target_speed_kmh": 70, "duration_s": 1.0},
+        {"run_id": "b", "surface": "ice", "maneuver": "increasing_speed", "duration_s": 1.5},
+        {"run_id": "c", "surface": "dry", "maneuver": "side_drift", "target_speed_kmh": 90, "duration_s": 1.0},
+    ], name="tiny")
+    one = simulate_catalog(cat, jobs=1, progress=False)
+    two = simulate_catalog(cat, jobs=2, progress=False)
+    assert [r.run_id for r in two.runs] == ["a", "b", "c"]
+    for r1, r2 in zip(one.runs, two.runs, strict=True):
+        assert r1.data.equals(r2.data)

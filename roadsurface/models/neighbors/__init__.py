@@ -39,7 +39,10 @@ from .tree import SklearnBackend
 
 BACKENDS: dict[str, type[NeighborBackend]] = {
     b.name: b
-    for b in (HeapBackend, BruteBackend, FaissBackend, ProjectedBackend, SklearnBackend, HNSWBackend)
+    for b in (
+        HeapBackend, BruteBackend, FaissBackend, ProjectedBackend, SklearnBackend,
+        HNSWBackend,
+    )
 }
 BACKEND_NAMES: tuple[str, ...] = ("auto", *BACKENDS)
 
@@ -50,9 +53,10 @@ def choose_backend(n_train: int, dim: int, n_queries: int | None = None) -> str:
     Rule from ``benchmarks/bench_nw.py`` (docs/nw.md has the numbers): below
     ``n_train * dim = 200_000`` stored values the NumPy brute force has the
     least overhead; above it the PCA-projected FAISS scan (``"pca"``) was the
-    fastest exact backend for both single queries and batches on the
-    thesis-sized set (36,000 x 150) and at 10x. All exact backends return the
-    same neighbours, so the choice changes speed only, never results.
+    fastest exact backend for single queries (2-3x faster than brute and
+    faiss) and as fast as the best of them for batches, on the thesis-sized
+    set (36,000 x 150) and at 10x. All exact backends return the same
+    neighbours, so the choice changes speed only, never results.
     """
     if n_train * dim < 200_000:
         return "brute"

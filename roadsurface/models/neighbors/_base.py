@@ -258,6 +258,9 @@ class NeighborBackend(ABC):
     #: what to limit to one thread for small query batches (:data:`SMALL_BATCH`)
     uses_blas: bool = False
     uses_faiss: bool = False
+    #: limit BLAS to one thread for every batch (FAISS nests its bundled BLAS
+    #: inside its own OpenMP loop; two levels of threads on two cores thrash)
+    blas_single_always: bool = False
 
     def __init__(self, **options: Any) -> None:
         self.options = dict(options)
@@ -296,8 +299,11 @@ class NeighborBackend(ABC):
             return self._kneighbors(Q, k)
 
     def _threads(self, nq: int) -> contextlib.AbstractContextManager[None]:
-        if nq <= SMALL_BATCH and (self.uses_blas or self.uses_faiss):
-            return single_threaded(self.uses_blas, self.uses_faiss)
+        small = nq <= SMALL_BATCH
+        blas = self.uses_blas and (small or self.blas_single_always)
+        omp = self.uses_faiss and small
+        if blas or omp:
+            return single_threaded(blas, omp)
         return contextlib.nullcontext()
 
     def radius_neighbors(self, Q: F64, threshold: float) -> Neighbourhoods:

@@ -31,6 +31,8 @@ class FaissBackend(NeighborBackend):
     name = "faiss"
     exact = True
     uses_faiss = True
+    uses_blas = True
+    blas_single_always = True
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)

@@ -10,8 +10,11 @@ always contain the true ``k`` nearest. The search:
    ``variance`` (default 99.5 %) of it, from the ``d x d`` covariance (eigh);
    if that needs more than ``max_fraction * d`` directions the projection is
    the identity (a plain FAISS scan).
-2. FAISS's flat index over the ``p``-dimensional projections returns the
-   ``m = max(4k, k + 32)`` smallest projected distances (float32, SIMD).
+2. A flat scan over the ``p``-dimensional projections returns the
+   ``m = max(4k, k + 32)`` smallest projected distances: FAISS's flat index
+   for single queries and small batches (lowest latency), scikit-learn's
+   chunked brute-force ``kneighbors`` for larger batches (measured about 2x
+   faster than FAISS there, ``benchmarks/bench_nw.py``).
 3. The candidates' exact float64 distances are sorted by ``(sqdist, index)``.
    Every other point's exact distance is at least the m-th projected distance
    minus the float32 error bound (:func:`._base.screening_slack`); if that
@@ -34,8 +37,10 @@ import numpy as np
 from ._base import (
     F64,
     I64,
+    SMALL_BATCH,
     NeighborBackend,
     Neighbourhoods,
+    TrainingStore,
     centred_float32,
     exact_sqdist,
     rowwise_sqnorm,
@@ -94,6 +99,8 @@ class ProjectedBackend(NeighborBackend):
     name = "pca"
     exact = True
     uses_faiss = True
+    uses_blas = True
+    blas_single_always = True
 
     def __init__(
         self, n_components: int | None = None, variance: float = 0.995, max_fraction: float = 0.5,
@@ -119,6 +126,8 @@ class ProjectedBackend(NeighborBackend):
         self.n_components_ = p
         self._index = faiss.IndexFlatL2(int(p))
         self._pp_max = 0.0
+        self._proj: TrainingStore | None = None
+        self._nn: Any = None
         self._append(X)
 
     def _project(self, rows: np.ndarray) -> np.ndarray:
@@ -129,6 +138,11 @@ class ProjectedBackend(NeighborBackend):
             return
         pr = self._project(rows)
         self._index.add(pr)
+        if self._proj is None:
+            self._proj = TrainingStore(pr)
+        else:
+            self._proj.append(pr)
+        self._nn = None  # the batch searcher is refitted lazily
         self._pp_max = max(self._pp_max, float(np.einsum("ij,ij->i", pr, pr, dtype=np.float64).max()))
 
     def _on_add(self, start: int, stop: int) -> None:
@@ -140,6 +154,18 @@ class ProjectedBackend(NeighborBackend):
         # float32 projection + FAISS arithmetic; 4x the dot-product bound for the casts
         slack = 4.0 * screening_slack(qs.shape[1]) * (self._pp_max + qq) + 1e-30
         return qs, slack
+
+    def _search(self, qs: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """The ``m`` smallest projected squared distances and their rows."""
+        if len(qs) <= SMALL_BATCH:
+            return self._index.search(qs, m)  # type: ignore[no-any-return]
+        if self._nn is None:
+            from sklearn.neighbors import NearestNeighbors
+
+            assert self._proj is not None
+            self._nn = NearestNeighbors(algorithm="brute").fit(self._proj.data)
+        dist, idx = self._nn.kneighbors(qs, n_neighbors=m)
+        return dist.astype(np.float64) ** 2, idx
 
     def _exact_among(self, z: F64, cand: I64, k: int | None) -> tuple[F64, I64]:
         X = self._require().data
@@ -154,7 +180,7 @@ class ProjectedBackend(NeighborBackend):
         n = X.shape[0]
         m = min(n, max(4 * k, k + 32))
         qs, slack = self._prep(Q)
-        a, cand = self._index.search(qs, m)
+        a, cand = self._search(qs, m)
         cand = cand.astype(np.int64)
         nq = len(Q)
         diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, -1) - Q[:, None, :]
