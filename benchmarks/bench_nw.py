@@ -25,7 +25,7 @@ Measured in one process, so ratios are meaningful on a busy machine:
 Usage::
 
     python benchmarks/bench_nw.py --out bench_out            # 1x and 10x (< 3 min)
-    python benchmarks/bench_nw.py --scales 1,10,100 --out ... # needs ~8 GB RAM
+    python benchmarks/bench_nw.py --scales 100 --out ...      # pca only; ~8 GB RAM, ~2 min
 
 Writes ``bench_nw.json`` and ``bench_nw.png`` into ``--out``.
 """
@@ -74,12 +74,13 @@ def dataset(scale: int, seed: int = 0) -> dict[str, np.ndarray]:
     """Training windows (scale x 36,046) and the 2,580 test windows, normalised (eq. 5.1)."""
     X = windows(make_runs(134 * scale, 278, seed))
     lo, hi = X.min(axis=(0, 1)), X.max(axis=(0, 1))
-    X = (X - hi) / (hi - lo)  # the thesis's printed formula, range [-1, 0]
+    X -= hi  # the thesis's printed formula (x - x_max) / (x_max - x_min), range [-1, 0]
+    X /= hi - lo
     Q = (windows(make_runs(12, 224, seed + 1000)) - hi) / (hi - lo)
     rng = np.random.default_rng(seed)
     run_surface = rng.integers(0, 3, 134 * scale)
     y = np.repeat(run_surface, 278 - WINDOW + 1)
-    return {"X": X.astype(np.float32), "y": y, "Q": Q.astype(np.float32)}
+    return {"X": X, "y": y, "Q": Q.astype(np.float32)}
 
 
 def single_latency(fn: Any, queries: np.ndarray) -> dict[str, float]:
@@ -122,7 +123,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
     if scale > args.hnsw_max_scale:
         backends.remove("hnsw")
     if scale >= 100:
-        backends = [b for b in backends if b in ("pca", "faiss")]
+        backends = ["pca"]  # memory: the other exact indexes would copy the 2 GB of windows
     exact_idx = None
     exact_mu = exact_surface = None
     for name in backends:
@@ -217,6 +218,9 @@ def baselines(X: np.ndarray, y: np.ndarray, Q: np.ndarray, q_single: np.ndarray,
 
 
 def summary(res: dict[str, Any]) -> None:
+    if "1" not in res["scales"]:
+        print(json.dumps(res["scales"], indent=1))
+        return
     s1 = res["scales"]["1"]
     base = s1["baselines"]
     heap = base["heap"]["median_s"]
@@ -291,7 +295,8 @@ def figure(res: dict[str, Any], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scales", default="1,10", help="training-set multiples of 36,046 (default 1,10)")
+    p.add_argument("--scales", default="1,10", help="training-set multiples of 36,046 (default 1,10; "
+                   "the baselines and the figure need 1)")
     p.add_argument("--single", type=int, default=200, help="queries for single-query latency at 1x "
                    "(a quarter of them, at least 20, at larger scales; batches there use 256 queries)")
     p.add_argument("--heap-queries", type=int, default=3)
@@ -301,8 +306,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("bench_out"))
     args = p.parse_args(argv)
     scales = [int(s) for s in args.scales.split(",")]
-    if scales[0] != 1:
-        scales = [1, *scales]
     res: dict[str, Any] = {"python": sys.version.split()[0], "sigma": SIGMA, "k": K, "scales": {}}
     t0 = time.perf_counter()
     for sc in scales:
@@ -311,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     summary(res)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_nw.json").write_text(json.dumps(res, indent=2) + "\n")
-    figure(res, args.out / "bench_nw.png")
+    if "1" in res["scales"]:
+        figure(res, args.out / "bench_nw.png")
     log(f"total {res['total_s']:.0f} s; wrote {args.out / 'bench_nw.json'} and {args.out / 'bench_nw.png'}")
     return 0
 

@@ -231,7 +231,8 @@ def plot_accuracy_bars(results: Mapping[str, Any], path: Path) -> Path:
     ax.set_xlim(0, 100)
     ax.set_xlabel("accuracy (%)")
     ax.set_title("Accuracy per test run: ours against the thesis (Table 5.9)")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08 - 0.6 / max(n, 1)), ncol=2, fontsize=8, frameon=False)
+    axes_height_in = fig.get_size_inches()[1] * ax.get_position().height
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.5 / axes_height_in), ncol=2, fontsize=8, frameon=False)
     ax.grid(axis="x", alpha=0.3)
     return _save_png(fig, path)
 

@@ -37,11 +37,14 @@ from ..data.surfaces import MuToSurface
 from . import powertrain as ptr
 from ._fast import clip
 from .driver import (
+    SpeedController,
     first_order,
+    loss_of_control,
     nearest_path_index,
     path_errors,
     preview_curvature_command,
     rate_limit,
+    speed_control,
     steer_for_curvature,
 )
 from .dynamics import (
@@ -58,7 +61,7 @@ from .noise import SensorNoise
 from .road import Road
 from .sampling import TriangleDecimator
 from .tyre import TyreParams, default_tyre, friction_scale, read_tir, rolling_resistance_moment
-from .vehicle import G, VehicleParams, default_vehicle
+from .vehicle import VehicleParams, default_vehicle
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -69,8 +72,6 @@ DT = 0.001  # s, integration step
 SAMPLE_PERIOD_S = 0.1  # s, output period
 MAX_SPEED_M_S = 150.0  # beyond this a run is declared unstable
 MAX_WHEEL_SPEED = 1500.0  # rad/s
-LOST_SIDESLIP_RAD = np.deg2rad(25.0)  # the speed-controlling driver gives up beyond this sideslip ...
-RECOVERED_SIDESLIP_RAD = np.deg2rad(10.0)  # ... and resumes below this one
 
 # Columns of the 1 kHz quantities that are filtered (names of the output columns).
 _FILTERED: tuple[str, ...] = (
@@ -81,7 +82,7 @@ _FILTERED: tuple[str, ...] = (
     "delta_L1", "delta_R1",
 )
 _COL = {name: i for i, name in enumerate(_FILTERED)}
-_INSTANT: tuple[str, ...] = ("mu", "gear")
+_INSTANT: tuple[str, ...] = ("mu", "gear", *(f"mu_{w}" for w in WHEELS))
 
 
 @dataclass
@@ -247,6 +248,13 @@ def simulate_plans(
     integral = np.zeros(n)
     lost = np.zeros(n, dtype=bool)
     r_drive = _drive_radius(model)
+    br = vehicle.brakes
+    ctrl = SpeedController(
+        kp=drv.speed_kp_per_m_s, ki=drv.speed_ki_per_m, mass_kg=vehicle.body.mass_kg, drive_radius_m=r_drive,
+        full_brake_force_n=2 * (br.torque_gain_front_Nm_per_MPa + 0.5 * br.torque_gain_rear_Nm_per_MPa)
+        * br.max_pressure_MPa / r_drive,
+        max_brake=drv.max_brake_from_speed_control,
+    )
     s.throttle = np.where(v0 > 0, _cruise_throttle(model, s), 0.0)
     integral[:] = 0.0
     throttle_ff0 = s.throttle.copy()
@@ -297,27 +305,13 @@ def simulate_plans(
                 k_cmd = preview_curvature_command(e, e_psi, pk[rows, ahead], preview)
                 sw_path = steer_for_curvature(k_cmd, speed, wheelbase, lst["K_us"], steer_cfg.ratio)
                 sw_cmd = np.where(closed_steer, sw_path, sw_cmd)
-            # speed controller
-            err = v_target[:, jj] - vx
-            a_des = clip(drv.speed_kp_per_m_s * err + drv.speed_ki_per_m * integral, -8.0, max_accel)
-            f_des = vehicle.body.mass_kg * a_des + _resistance(model, vx)
+            # speed controller, and what the driver does after losing control
             w_c = 0.5 * (s.omega[:, 0] + s.omega[:, 1])
-            g = ptr.gear_ratio(vehicle.powertrain, s.gear)
-            torque = f_des * r_drive / (g * vehicle.powertrain.driveline_efficiency)
-            w_e = np.maximum(g * w_c, vehicle.powertrain.idle_speed_rad_s)
-            thr_pi = ptr.throttle_for_torque(vehicle.powertrain, w_e, torque)
-            f_coast = -np.interp(w_e, vehicle.powertrain.engine_speed_rad_s, np.asarray(vehicle.powertrain.engine_drag_torque_Nm)) * g / r_drive
-            f_coast = np.where(g * w_c > vehicle.powertrain.idle_speed_rad_s, f_coast, 0.0)
-            need_brake = np.maximum(f_coast - f_des, 0.0)
-            full_brake_force = 2 * (vehicle.brakes.torque_gain_front_Nm_per_MPa + vehicle.brakes.torque_gain_rear_Nm_per_MPa * 0.5) * vehicle.brakes.max_pressure_MPa / r_drive
-            brk_pi = clip(need_brake / full_brake_force, 0.0, drv.max_brake_from_speed_control)
-            brk_pi = np.where(need_brake > 0.03 * vehicle.body.mass_kg * G, brk_pi, 0.0)
-            saturated = ((thr_pi >= 1.0) & (err > 0)) | ((a_des <= -8.0) & (err < 0)) | ((a_des >= max_accel) & (err > 0))
-            integral = np.where(saturated, integral, integral + drv_dt * err)
-            # loss of control: lift off and brake hard until the car points where it goes again
-            beta = np.abs(np.arctan2(s.vy, np.abs(vx)))
-            lost = np.where((beta > LOST_SIDESLIP_RAD) | (vx < -1.0), True,
-                            np.where((beta < RECOVERED_SIDESLIP_RAD) & (vx > 0.0), False, lost))
+            thr_pi, brk_pi, integral = speed_control(
+                ctrl, vehicle.powertrain, v_target[:, jj] - vx, integral, _resistance(model, vx), w_c, s.gear,
+                max_accel, drv_dt,
+            )
+            lost = loss_of_control(vx, s.vy, lost)
             integral = np.where(lost, 0.0, integral)
             thr_pi = np.where(lost, 0.0, thr_pi)
             brk_pi = np.where(lost, 1.0, brk_pi)
@@ -347,6 +341,7 @@ def simulate_plans(
         if rr == 0:
             instant[:, k, 0] = mu_w.mean(axis=1)
             instant[:, k, 1] = s.gear
+            instant[:, k, 2:6] = mu_w
 
         # ---- physics ----
         out = step(model, s, lam, s.throttle, s.brake_pedal, dt)
@@ -381,8 +376,8 @@ def simulate_plans(
             continue
         k = n_samples[i]
         cols = {name: filt[i, :k, c].copy() for name, c in _COL.items()}
-        cols["mu"] = instant[i, :k, 0].copy()
-        cols["gear"] = instant[i, :k, 1].copy()
+        for c_i, name in enumerate(_INSTANT):
+            cols[name] = instant[i, :k, c_i].copy()
         raws.append(RawRun(cols, k))
     return raws, failures
 
@@ -434,7 +429,7 @@ def to_run(raw: RawRun, meta: RunMetadata, noise: SensorNoise | None = None, loo
     data["mu"] = raw.columns["mu"]
     data["surface"] = (lookup or MuToSurface())(raw.columns["mu"]).astype(np.int64)
     data["gear"] = raw.columns["gear"].astype(np.int64)
-    for name in _FILTERED:
+    for name in (*_FILTERED, *_INSTANT[2:]):
         if name not in CHANNEL_NAMES:
             data[name] = raw.columns[name]
     return Run(meta, pd.DataFrame(data))
@@ -495,6 +490,41 @@ def simulate_scenario(scenario: Scenario, *, vehicle: VehicleParams | None = Non
     return res.runs[0]
 
 
+class _ProgressBar:
+    """A Rich progress bar on stderr whose ``with`` block also works inside a caller's live display
+    (then it stays silent instead of raising ``LiveError``)."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.progress = Progress(
+            TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+            TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+        )
+        self._live = False
+
+    def __enter__(self) -> Any:
+        from rich.errors import LiveError
+
+        try:
+            self.progress.start()
+            self._live = True
+        except LiveError:
+            self._live = False
+        return self.progress
+
+    def __exit__(self, *exc: object) -> None:
+        if self._live:
+            self.progress.stop()
+
+
 def _worker(args: tuple[list[Scenario], VehicleParams | None, SensorNoise | None]) -> SimulationResult:
     scenarios, vehicle, noise = args
     return simulate_scenarios(scenarios, vehicle=vehicle, noise=noise)
@@ -535,14 +565,13 @@ def simulate_catalog(
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     t0 = _time.perf_counter()
     jobs = min(jobs, max(1, len(scenarios)), os.cpu_count() or 1)
+    bar = _ProgressBar() if progress else None
     if jobs == 1:
-        if progress:
-            from rich.progress import Progress
-
-            with Progress() as bar:
-                task = bar.add_task(f"simulating {len(scenarios)} runs", total=1.0)
+        if bar is not None:
+            with bar as prog:
+                task = prog.add_task(f"simulating {len(scenarios)} runs", total=1.0)
                 res = simulate_scenarios(scenarios, vehicle=vehicle, noise=nz,
-                                         progress=lambda f: bar.update(task, completed=f))
+                                         progress=lambda f: prog.update(task, completed=f))
         else:
             res = simulate_scenarios(scenarios, vehicle=vehicle, noise=nz)
         res.wall_time_s = _time.perf_counter() - t0
@@ -555,14 +584,12 @@ def simulate_catalog(
     results: list[SimulationResult] = []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(_worker, (g, vehicle, nz)) for g in groups if g]
-        if progress:
-            from rich.progress import Progress
-
-            with Progress() as bar:
-                task = bar.add_task(f"simulating {len(scenarios)} runs on {jobs} processes", total=len(futures))
+        if bar is not None:
+            with bar as prog:
+                task = prog.add_task(f"simulating {len(scenarios)} runs on {jobs} processes", total=len(futures))
                 for f in futures:
                     results.append(f.result())
-                    bar.advance(task)
+                    prog.advance(task)
         else:
             results = [f.result() for f in futures]
     by_id = {r.run_id: r for res in results for r in res.runs}

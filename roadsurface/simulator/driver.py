@@ -25,14 +25,23 @@ traction force with the car's mass and its estimated drag and rolling
 resistance, and that into throttle through the inverse engine map in the
 engaged gear, or into brake pedal when even closed throttle gives too much
 force. The integral stops while an actuator saturates (anti-windup).
+
+Loss of control: when the sideslip exceeds 25 deg or the car rolls backwards
+(a spin), the speed-controlling driver lifts off and brakes fully (the ABS
+keeps the wheels turning) until the sideslip is below 10 deg and the car moves
+forward again (:func:`loss_of_control`). Open-loop programs go on unchanged.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 
+from . import powertrain as ptr
 from ._fast import clip
+from .vehicle import G, Powertrain
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -88,3 +97,67 @@ def rate_limit(current: FloatArray, target: FloatArray, max_rate: float, dt: flo
     """Move ``current`` toward ``target`` by at most ``max_rate * dt``."""
     step = max_rate * dt
     return current + clip(target - current, -step, step)
+
+
+MAX_DECEL_DEMAND = 8.0  # m/s^2, the speed controller never asks for more deceleration
+LOST_SIDESLIP_RAD = float(np.deg2rad(25.0))  # the speed-controlling driver gives up beyond this sideslip ...
+RECOVERED_SIDESLIP_RAD = float(np.deg2rad(10.0))  # ... and resumes below this one
+
+
+@dataclass(frozen=True)
+class SpeedController:
+    """Constants of the PI speed controller (see the module docstring)."""
+
+    kp: float  # (m/s^2) per (m/s) of speed error
+    ki: float  # (m/s^2) per m of integrated error
+    mass_kg: float
+    drive_radius_m: float  # lever arm of the driving force (loaded tyre radius)
+    full_brake_force_n: float  # braking force of the whole car at full pedal (below lock-up)
+    max_brake: float  # pedal limit of the speed controller
+
+
+def speed_control(
+    c: SpeedController,
+    pt: Powertrain,
+    error: FloatArray,
+    integral: FloatArray,
+    resistance: FloatArray,
+    w_carrier: FloatArray,
+    gear: IntArray,
+    max_accel: FloatArray,
+    dt: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Throttle, brake pedal and the new integral for speed errors ``error`` (m/s).
+
+    ``a_des = clip(kp e + ki I, -8, max_accel)``; traction force
+    ``F = m a_des + resistance``; throttle from the inverse engine map at the
+    current engine speed; when even closed throttle (engine braking) pushes too
+    hard, the remainder is asked from the brakes (above a 0.03 g dead band).
+    """
+    a_des = clip(c.kp * error + c.ki * integral, -MAX_DECEL_DEMAND, max_accel)
+    f_des = c.mass_kg * a_des + resistance
+    g = ptr.gear_ratio(pt, gear)
+    w_turbine = g * w_carrier
+    w_e = np.maximum(w_turbine, pt.idle_speed_rad_s)
+    throttle = ptr.throttle_for_torque(pt, w_e, f_des * c.drive_radius_m / (g * pt.driveline_efficiency))
+    drag = np.interp(w_e, pt.engine_speed_rad_s, np.asarray(pt.engine_drag_torque_Nm))
+    f_coast = np.where(w_turbine > pt.idle_speed_rad_s, -drag * g / c.drive_radius_m, 0.0)
+    need_brake = np.maximum(f_coast - f_des, 0.0)
+    brake = clip(need_brake / c.full_brake_force_n, 0.0, c.max_brake)
+    brake = np.where(need_brake > 0.03 * c.mass_kg * G, brake, 0.0)
+    saturated = (
+        ((throttle >= 1.0) & (error > 0))
+        | ((a_des <= -MAX_DECEL_DEMAND) & (error < 0))
+        | ((a_des >= max_accel) & (error > 0))
+    )
+    return throttle, brake, np.where(saturated, integral, integral + dt * error)
+
+
+def loss_of_control(vx: FloatArray, vy: FloatArray, lost: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """Whether the driver has given up: sideslip above 25 deg or rolling backwards, until below 10 deg and forward."""
+    beta = np.abs(np.arctan2(vy, np.abs(vx)))
+    return np.where(
+        (beta > LOST_SIDESLIP_RAD) | (vx < -1.0),
+        True,
+        np.where((beta < RECOVERED_SIDESLIP_RAD) & (vx > 0.0), False, lost),
+    )

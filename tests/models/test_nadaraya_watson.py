@@ -116,6 +116,22 @@ def test_k_nearest_is_eq_4_9_over_the_k_closest():
         assert p == pytest.approx(float(w @ y[nn] / w.sum()), rel=1e-12)
 
 
+def test_k_nearest_within_a_radius_is_their_intersection():
+    X, y, Q = _regression_data(n=200, d=3, seed=7)
+    k, sigma, r = 10, 0.3, 0.45
+    reg = NadarayaWatsonRegressor(bandwidth=sigma, n_neighbors=k, radius=r, on_empty="nan").fit(X, y)
+    pred = reg.predict(Q)
+    counts = reg.explain(Q).groupby("query").size().reindex(range(len(Q)), fill_value=0)
+    assert 0 < counts.min() < k  # some neighbourhoods are cut by the radius
+    for j, z in enumerate(Q):
+        d2 = ((X - z) ** 2).sum(axis=1)
+        nn = np.argsort(d2)[:k]
+        nn = nn[d2[nn] < r**2]
+        assert counts[j] == len(nn)
+        w = np.exp(-d2[nn] / (2 * sigma**2))
+        assert pred[j] == pytest.approx(float(w @ y[nn] / w.sum()), rel=1e-12)
+
+
 def test_radius_is_a_distance_three_sigma_for_the_pendulum_setting():
     # Sec. 4.4: sigma = 0.21, threshold 0.63 = 3 sigma, read as a Euclidean distance
     X = np.array([[0.62], [0.64], [-0.5]])

@@ -160,6 +160,10 @@ def test_pca_projection_bound_is_exact_even_when_the_certificate_fails(options):
     d, i = b.kneighbors(Q, 10)
     np.testing.assert_array_equal(i, ref_i)
     np.testing.assert_array_equal(d, ref_d)
+    for j in range(0, len(Q), 7):  # single queries take the FAISS path, batches scikit-learn's
+        dj, ij = b.kneighbors(Q[j : j + 1], 10)
+        np.testing.assert_array_equal(ij[0], ref_i[j])
+        np.testing.assert_array_equal(dj[0], ref_d[j])
     if options.get("n_components") == 1:
         assert b.n_fallbacks > 0  # the range-search path ran and stayed exact
     thr = float(np.median(ref_d[:, -1]))

@@ -125,6 +125,9 @@ def test_mu_and_surface_follow_the_road_under_the_wheels() -> None:
     assert np.allclose(d["mu"][on_ice], 0.1) and set(d["surface"][on_ice]) == {0}
     assert np.allclose(d["mu"][d["x"] > 85.0], 0.9) and set(d["surface"][d["x"] > 85.0]) == {2}
     assert set(d["surface"][d["x"] < 35.0]) == {2}
+    assert np.allclose(d["mu"], d[["mu_L1", "mu_R1", "mu_L2", "mu_R2"]].mean(axis=1))
+    crossing = (d["mu_L1"] == 0.1) & (d["mu_L2"] == 0.9)  # front on ice, rear still on dry
+    assert crossing.sum() >= 1
 
 
 def test_parallel_jobs_give_the_same_runs_in_catalog_order() -> None:
@@ -138,3 +141,15 @@ def test_parallel_jobs_give_the_same_runs_in_catalog_order() -> None:
     assert [r.run_id for r in two.runs] == ["a", "b", "c"]
     for r1, r2 in zip(one.runs, two.runs, strict=True):
         assert r1.data.equals(r2.data)
+
+
+def test_progress_bar_inside_a_callers_live_display() -> None:
+    from rich.progress import Progress
+
+    cat = Catalog.from_records(
+        [{"run_id": "p", "surface": "dry", "maneuver": "straight", "target_speed_kmh": 50, "duration_s": 0.5}],
+        name="tiny")
+    with Progress(disable=False) as outer:
+        outer.add_task("pipeline", total=1)
+        res = simulate_catalog(cat, progress=True)
+    assert [r.run_id for r in res.runs] == ["p"] and res.runs[0].n_samples == 6

@@ -262,7 +262,7 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
             nb = Neighbourhoods.from_dense(d, idx)
             if threshold is not None:
                 keep = nb.sqdist < threshold
-                counts = np.add.reduceat(keep, nb.indptr[:-1]) if len(Q) and nb.indptr[-1] else np.zeros(len(Q), np.int64)
+                counts = keep.reshape(d.shape).sum(axis=1, dtype=np.int64)
                 indptr = np.zeros(len(Q) + 1, np.int64)
                 np.cumsum(counts, out=indptr[1:])
                 nb = Neighbourhoods(indptr, nb.indices[keep], nb.sqdist[keep])
