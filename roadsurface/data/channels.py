@@ -67,7 +67,9 @@ class Channel:
     physical_range: tuple[float, float]
 
 
-_WHEEL_SPEED_RANGE = (-500.0, 6000.0)  # rpm; 6000 rpm is ~700 km/h on a 0.31 m tyre
+# Ranges allow a car that has spun and slides backwards (seen at -140 km/h in 200 km/h
+# rollover-steer runs) and reversing; 6000 rpm is ~700 km/h on a 0.31 m tyre.
+_WHEEL_SPEED_RANGE = (-2000.0, 6000.0)  # rpm
 _WHEEL_TORQUE_RANGE = (-20000.0, 20000.0)  # Nm
 
 CHANNELS: tuple[Channel, ...] = (
@@ -84,7 +86,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("My_WC_R2", "Nm", "N m", 1.0, "Rear-right wheel torque", _WHEEL_TORQUE_RANGE),
     Channel("My_SW", "Nm", "N m", 1.0, "Steering wheel torque", (-200.0, 200.0)),
     Channel("Steer_SW", "deg", "rad", DEG_TO_RAD, "Steering wheel angle", (-1080.0, 1080.0)),
-    Channel("Vx_SM", "km/h", "m/s", KMH_TO_M_S, "Longitudinal speed", (-1.0, 400.0)),
+    Channel("Vx_SM", "km/h", "m/s", KMH_TO_M_S, "Longitudinal speed", (-250.0, 400.0)),
     Channel("Vy_SM", "km/h", "m/s", KMH_TO_M_S, "Lateral speed", (-200.0, 200.0)),
 )
 """The 15 channels in their fixed order (Table 5.1)."""

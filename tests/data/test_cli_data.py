@@ -94,7 +94,7 @@ def _bad(kind: str, path: Path) -> tuple[Path, str, str]:
         col, where = "Time", "line 82 (data row 81)"
     elif kind in ("ax", "ay", "vx_high", "vx_low"):
         channel, value = {"ax": ("Ax_SM", 3.2), "ay": ("Ay_SM", -3.01), "vx_high": ("Vx_SM", 450.0),
-                          "vx_low": ("Vx_SM", -5.0)}[kind]
+                          "vx_low": ("Vx_SM", -300.0)}[kind]
         df.loc[90, channel] = value
         col, where = channel, "line 92 (data row 91)"
     elif kind == "empty":

@@ -176,8 +176,8 @@ def test_line_with_too_many_fields(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("channel", "value", "bound"),
-    [("Ax_SM", 3.5, "[-3, 3] g"), ("Ay_SM", -3.2, "[-3, 3] g"), ("Vx_SM", 401.0, "[-1, 400] km/h"),
-     ("Vx_SM", -2.0, "[-1, 400] km/h"), ("AVz", 400.0, "deg/s")],
+    [("Ax_SM", 3.5, "[-3, 3] g"), ("Ay_SM", -3.2, "[-3, 3] g"), ("Vx_SM", 401.0, "[-250, 400] km/h"),
+     ("Vx_SM", -260.0, "[-250, 400] km/h"), ("AVz", 400.0, "deg/s")],
 )
 def test_values_outside_physical_range(tmp_path: Path, channel: str, value: float, bound: str) -> None:
     df = good_frame()
