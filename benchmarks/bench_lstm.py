@@ -17,9 +17,9 @@ alongside it, interleaved so machine noise hits both):
 3. The fast preset trained in full; time until its validation accuracy first
    reaches the target, compared with the thesis's 99 minutes and with the
    thesis preset's own (extrapolated) 100-epoch time.
-4. Single-query latency: PyTorch (``inference_mode``), the NumPy fast path
-   used by ``predict`` for small batches, and ONNX Runtime; ratio to the
-   thesis's 0.544 ms.
+4. Single-query latency: PyTorch (``inference_mode``), the pure-NumPy
+   forward pass, ONNX Runtime, and ``predict_proba`` on one window (its
+   small-batch path runs ONNX Runtime); ratio to the thesis's 0.544 ms.
 5. Batched throughput (windows per second), PyTorch and ONNX Runtime.
 
 The synthetic sets follow the thesis's protocol: 134 runs (ice / wet / dry)
@@ -50,7 +50,13 @@ import torch
 from roadsurface.data.channels import CHANNEL_NAMES
 from roadsurface.data.runs import Run, RunMetadata, read_runs
 from roadsurface.data.windows import protocol_datasets
-from roadsurface.models.lstm import PRESETS, LSTMClassifier, LSTMNetwork
+from roadsurface.models.lstm import (
+    PRESETS,
+    LSTMClassifier,
+    LSTMNetwork,
+    numpy_forward,
+    numpy_weights,
+)
 from roadsurface.models.onnx_export import export_onnx, onnx_session
 
 THESIS_TRAIN_MIN = 99.0  # Sec. 5.2: about 1 h 40 min (we use 99 min, the figure)
@@ -180,10 +186,12 @@ def main(argv: list[str] | None = None) -> int:
                     "'vehicle' (a crude vehicle model; too subtle: the thesis preset stays at chance).")
     ap.add_argument("--thesis-epochs", type=int, default=2, help="Epochs of the thesis preset actually trained.")
     ap.add_argument("--timing-batches", type=int, default=60, help="Batches timed per epoch estimate.")
-    ap.add_argument("--threads", type=int, default=2, help="Torch threads.")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="Torch threads (1: on a shared machine more threads spin against each other).")
     ap.add_argument("--quick", action="store_true", help="Small set and few epochs (smoke test).")
     ap.add_argument("--json", type=Path, help="Write the figures as JSON here.")
     ap.add_argument("--skip-training", action="store_true", help="Only epoch timings and inference.")
+    ap.add_argument("--only-inference", action="store_true", help="Only latency and throughput (a 1-epoch model).")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads")
@@ -205,30 +213,31 @@ def main(argv: list[str] | None = None) -> int:
           f"from {len(data.train_ids)} / {len(data.val_ids)} runs ({time.perf_counter() - t0:.1f} s)")
     results.update(source=source, n_train=len(Xtr), n_val=len(Xva))
 
-    # ---- 1. seconds per epoch, thesis preset (batch 15), custom ReLU cell vs fused nn.LSTM
-    thesis = PRESETS["thesis"]
-    Xt, yt = torch.from_numpy(Xtr), torch.from_numpy(ytr)
-    per_batch: dict[str, list[float]] = {"relu": [], "tanh": []}
-    torch.manual_seed(0)
-    nets = {a: LSTMNetwork(15, TABLE_5_7, 3, a, 0.5) for a in per_batch}
-    for _ in range(3):  # interleave so that load changes hit both
-        for a, net in nets.items():
-            per_batch[a].append(time_train_batches(net, Xt, yt, thesis.batch_size, args.timing_batches // 3))
-    batches_per_epoch = int(np.ceil(len(Xtr) / thesis.batch_size))
-    s_epoch = {a: statistics.median(v) * batches_per_epoch for a, v in per_batch.items()}
-    print("\n[1] thesis preset, seconds per epoch (extrapolated from "
-          f"{args.timing_batches} timed batches of {thesis.batch_size}; {batches_per_epoch} batches/epoch)")
-    print(f"    custom ReLU cell : {s_epoch['relu']:7.1f} s/epoch  -> 100 epochs ~ {s_epoch['relu'] * 100 / 60:.1f} min")
-    print(f"    nn.LSTM tanh     : {s_epoch['tanh']:7.1f} s/epoch  (baseline)")
-    print(f"    ratio ReLU/tanh  : {s_epoch['relu'] / s_epoch['tanh']:.2f}")
-    results["thesis_s_per_epoch"] = s_epoch
-    big = {a: statistics.median([time_train_batches(n, Xt, yt, 256, 4) for _ in range(2)]) for a, n in nets.items()}
-    print(f"    batch 256: ReLU {big['relu'] * np.ceil(len(Xtr) / 256):.1f} s/epoch, "
-          f"tanh {big['tanh'] * np.ceil(len(Xtr) / 256):.1f} s/epoch (ratio {big['relu'] / big['tanh']:.2f})")
-    results["b256_s_per_epoch"] = {a: v * float(np.ceil(len(Xtr) / 256)) for a, v in big.items()}
+    if not args.only_inference:
+        # ---- 1. seconds per epoch, thesis preset (batch 15), custom ReLU cell vs fused nn.LSTM
+        thesis = PRESETS["thesis"]
+        Xt, yt = torch.from_numpy(Xtr), torch.from_numpy(ytr)
+        per_batch: dict[str, list[float]] = {"relu": [], "tanh": []}
+        torch.manual_seed(0)
+        nets = {a: LSTMNetwork(15, TABLE_5_7, 3, a, 0.5) for a in per_batch}
+        for _ in range(3):  # interleave so that load changes hit both
+            for a, net in nets.items():
+                per_batch[a].append(time_train_batches(net, Xt, yt, thesis.batch_size, args.timing_batches // 3))
+        batches_per_epoch = int(np.ceil(len(Xtr) / thesis.batch_size))
+        s_epoch = {a: statistics.median(v) * batches_per_epoch for a, v in per_batch.items()}
+        print("\n[1] thesis preset, seconds per epoch (extrapolated from "
+              f"{args.timing_batches} timed batches of {thesis.batch_size}; {batches_per_epoch} batches/epoch)")
+        print(f"    custom ReLU cell : {s_epoch['relu']:7.1f} s/epoch  -> 100 epochs ~ {s_epoch['relu'] * 100 / 60:.1f} min")
+        print(f"    nn.LSTM tanh     : {s_epoch['tanh']:7.1f} s/epoch  (baseline)")
+        print(f"    ratio ReLU/tanh  : {s_epoch['relu'] / s_epoch['tanh']:.2f}")
+        results["thesis_s_per_epoch"] = s_epoch
+        big = {a: statistics.median([time_train_batches(n, Xt, yt, 256, 4) for _ in range(2)]) for a, n in nets.items()}
+        print(f"    batch 256: ReLU {big['relu'] * np.ceil(len(Xtr) / 256):.1f} s/epoch, "
+              f"tanh {big['tanh'] * np.ceil(len(Xtr) / 256):.1f} s/epoch (ratio {big['relu'] / big['tanh']:.2f})")
+        results["b256_s_per_epoch"] = {a: v * float(np.ceil(len(Xtr) / 256)) for a, v in big.items()}
 
     clf: LSTMClassifier | None = None
-    if not args.skip_training:
+    if not (args.skip_training or args.only_inference):
         # ---- 2. thesis preset for a few epochs: the target accuracy
         th_epochs = 1 if args.quick else args.thesis_epochs
         th = LSTMClassifier(preset="thesis", epochs=th_epochs, random_state=0, verbose=True)
@@ -266,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
                                "best": fast.best_score_}
         clf = fast
     if clf is None:
-        clf = LSTMClassifier(preset="fast", epochs=1, random_state=0).fit(Xtr[:2000], ytr[:2000])
+        clf = LSTMClassifier(preset="fast", epochs=1, patience=None, random_state=0).fit(Xtr[:2000], ytr[:2000])
 
     # ---- 4. single-query latency (1 thread, as a deployed query would run)
     torch.set_num_threads(1)
@@ -286,11 +295,13 @@ def main(argv: list[str] | None = None) -> int:
             with torch.inference_mode():
                 base(x1t)
 
+        layers, head = numpy_weights(net)
         lat = {
             "torch_relu": latency_ms(torch_query),
             "torch_tanh_fused_baseline": latency_ms(base_query),
-            "numpy_predict_proba": latency_ms(lambda: clf.predict_proba(x1)),
+            "numpy_forward": latency_ms(lambda: numpy_forward(layers, head, x1, "relu")),
             "onnxruntime": latency_ms(lambda: sess.run(None, {"windows": x1})),
+            "clf.predict_proba(1 window)": latency_ms(lambda: clf.predict_proba(x1)),
         }
         print("\n[4] single-query latency (median, 1 thread)")
         for k, v in lat.items():
@@ -303,7 +314,14 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
         sess_b = onnx_session(path, threads=args.threads)
         thr = {}
-        for name, fn in (("torch", lambda: clf.predict_proba(xb)), ("onnxruntime", lambda: sess_b.run(None, {"windows": xb}))):
+        xbt = torch.from_numpy(xb)
+
+        def torch_batch() -> None:
+            with torch.inference_mode():
+                net(xbt)
+
+        for name, fn in (("torch", torch_batch), ("onnxruntime", lambda: sess_b.run(None, {"windows": xb})),
+                         ("clf.predict_proba", lambda: clf.predict_proba(xb))):
             fn()
             t0 = time.perf_counter()
             reps = 3

@@ -27,8 +27,9 @@ Simulated runs are kept under ``CACHE/runs/<key>/`` where ``CACHE`` is
 ``--cache-dir``, else ``$ROADSURFACE_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/roadsurface`` (``~/.cache/roadsurface``). ``key`` is the
 SHA-256 of the catalog's content (every column of every row, after the seed
-offset), :data:`roadsurface.simulator.SIMULATOR_VERSION` and the seed, so a
-changed catalog, simulator or seed simulates afresh. A cache folder is used
+offset), :data:`roadsurface.simulator.SIMULATOR_VERSION`, a SHA-256 of the
+simulator package's source files and the seed, so a changed catalog,
+simulator or seed simulates afresh. A cache folder is used
 only when its ``cache.json`` (written last) is present and names the same
 key.
 
@@ -108,11 +109,12 @@ MODEL_NAMES: tuple[str, ...] = ("lstm", "nadaraya_watson", "nadaraya_watson_tune
 DEFAULT_NORMALISATION = "zscore"
 """Normalisation of ``reproduce`` and ``train`` unless ``--normalisation`` says otherwise.
 
-Eq. 5.1 as printed (``"thesis"``, onto [-1, 0]) is available, but measured on
-the full thesis catalog (simulator 1.0.0, seed 0, fast preset) per-channel
-z-scores fitted on the training runs classify better with both models: LSTM
-64.0 % -> 82.6 % of the 2575 test queries (best validation accuracy 0.82 ->
-0.96), Nadaraya-Watson (sigma = 0.505, K = 10) 86.3 % -> 87.7 %.
+Eq. 5.1 as printed (``"thesis"``, onto [-1, 0]) is available, but per-channel
+z-scores fitted on the training runs classified better with both models on
+the full thesis catalog (seed 0, fast preset, 2575 test queries), on two
+states of the simulator: LSTM 64.0 % -> 82.6 % and 58.1 % -> 84.6 %,
+Nadaraya-Watson (sigma = 0.505, K = 10) 86.3 % -> 87.7 % and 57.4 % -> 62.9 %
+(docs/reproduce.md).
 """
 
 THESIS_BANDWIDTH = 0.505
@@ -151,8 +153,33 @@ def catalog_sha256(catalog: Catalog) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def run_cache_key(catalog: Catalog, simulator_version: str, seed: int) -> str:
+def simulator_source_sha256() -> str:
+    """SHA-256 over the simulator package's files (code and vehicle data), by relative path.
+
+    Part of the run-cache key beside :data:`SIMULATOR_VERSION`, so that a
+    changed simulator never serves runs cached from its earlier code, even if
+    its version was not bumped.
+    """
+    root = Path(__file__).resolve().parent.parent / "simulator"
+    h = hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".json", ".tir", ".csv", ".toml")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def run_cache_key(catalog: Catalog, simulator_version: str, seed: int, simulator_source: str = "") -> str:
     """Cache key of the simulated runs of ``catalog`` (first 20 hex digits of a SHA-256).
+
+    Parameters
+    ----------
+    catalog : Catalog
+        Its full content is hashed (:func:`catalog_sha256`).
+    simulator_version : str
+        :data:`roadsurface.simulator.SIMULATOR_VERSION`.
+    seed : int
+        The pipeline's seed.
+    simulator_source : str
+        :func:`simulator_source_sha256` (empty: not part of the key).
 
     Example
     -------
@@ -160,7 +187,8 @@ def run_cache_key(catalog: Catalog, simulator_version: str, seed: int) -> str:
     >>> run_cache_key(cat, "1", 0) == run_cache_key(cat, "1", 0) != run_cache_key(cat, "2", 0)
     True
     """
-    doc = {"catalog": catalog_sha256(catalog), "simulator_version": str(simulator_version), "seed": int(seed)}
+    doc = {"catalog": catalog_sha256(catalog), "simulator_version": str(simulator_version), "seed": int(seed),
+           "simulator_source": simulator_source}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -257,7 +285,8 @@ def simulate_cached(
     """
     con = console or Console(stderr=True)
     simulate_catalog, version = _simulator()
-    key = run_cache_key(catalog, version, seed)
+    source = simulator_source_sha256()
+    key = run_cache_key(catalog, version, seed, source)
     root = (cache_dir or default_cache_dir()) / "runs" / key
     marker = root / CACHE_MARKER
     t0 = time.perf_counter()
@@ -290,6 +319,7 @@ def simulate_cached(
             "catalog": catalog.name,
             "catalog_sha256": catalog_sha256(catalog),
             "simulator_version": version,
+            "simulator_source_sha256": source,
             "seed": int(seed),
             "n_runs": len(simulated),
             "failures": failures,
@@ -408,10 +438,25 @@ def evaluate_model(
     )
 
 
+def peak_acceleration_g(run: Run) -> float | None:
+    """Largest horizontal acceleration of ``run``, ``max sqrt(Ax_SM^2 + Ay_SM^2)``, in g.
+
+    It bounds the friction the run called on: a tyre cannot transmit more than
+    ``mu`` g, and below that it works much the same on any road. Runs whose
+    peak lies under the friction of two surfaces carry little to tell those
+    surfaces apart. ``None`` for a run without samples.
+    """
+    if run.n_samples == 0:
+        return None
+    a = np.hypot(run.data["Ax_SM"].to_numpy(dtype=float), run.data["Ay_SM"].to_numpy(dtype=float))
+    return float(np.nanmax(a)) if np.isfinite(a).any() else None
+
+
 def ordered_run_infos(runs: Sequence[Run]) -> list[RunInfo]:
     """Run descriptions in Table 5.5 order for the thesis's test runs, the others after (as given)."""
     ref = load_reference()
-    infos = [RunInfo(r.run_id, r.meta.surface, r.meta.maneuver, r.meta.target_speed_kmh) for r in runs]
+    infos = [RunInfo(r.run_id, r.meta.surface, r.meta.maneuver, r.meta.target_speed_kmh, peak_acceleration_g(r))
+             for r in runs]
 
     def rank(i: int) -> tuple[int, int]:
         m = ref.match(infos[i].surface, infos[i].maneuver, infos[i].target_speed_kmh)
@@ -792,6 +837,7 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
             "catalog": catalog.name,
             "catalog_sha256": catalog_sha256(catalog),
             "simulator_version": _simulator()[1],
+            "simulator_source_sha256": simulator_source_sha256(),
             "run_cache": str(sim.folder),
             "run_cache_key": sim.key,
             "sensor_noise": next((r.meta.extra.get("sensor_noise") for r in runs if "sensor_noise" in r.meta.extra), None),

@@ -42,11 +42,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .._io import OutputExistsError, write_text  # noqa: E402
 from ..data.runs import Run  # noqa: E402
-from ..data.surfaces import SURFACE_NAMES  # noqa: E402
+from ..data.surfaces import SURFACE_NAMES, Surface  # noqa: E402
 from .machine import describe  # noqa: E402
 from .metrics import DRASTICALLY_DIFFERENT_MANEUVERS  # noqa: E402
 from .reference import KB, MANEUVER_TITLES  # noqa: E402
 
+NOMINAL_MU_BY_NAME = {s.label: s.nominal_mu for s in Surface}
+LINEAR_GRIP_SHARE = 0.8
+"""A run whose peak acceleration stays under this share of a road's mu (in g) never nears that road's grip limit."""
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
 SURFACE_COLOURS = {"ice": "#9ecae1", "wet": "#3182bd", "dry": "#d8b365", "none": "#bdbdbd"}
@@ -394,8 +397,12 @@ def shortfall_notes(results: Mapping[str, Any]) -> list[str]:
 
     The explanation is read off the results: where the errors went (which
     surface the wrong queries were given), whether the run's maneuver is in
-    the training runs at all and whether its target speed lies inside the
-    trained speed range of that maneuver; and a remedy that follows from it.
+    the training runs at all, whether its target speed lies inside the
+    trained speed range of that maneuver on its surface, and whether the run
+    ever came near the grip limit of the surface it was confused with (its
+    peak horizontal acceleration in g against ``LINEAR_GRIP_SHARE`` of both
+    roads' mu: below that, both tyres respond alike); and a remedy that
+    follows from each.
     """
     coverage = _training_coverage(results)
     notes = []
@@ -428,6 +435,18 @@ def shortfall_notes(results: Mapping[str, Any]) -> list[str]:
                         where_s = f" on {surf}" if cov.get("by_surface") else ""
                         why.append(f"its target speed {v:g} km/h is outside the trained {span[0]:g}-{span[1]:g} km/h{where_s}")
                         fix.append("add training runs at neighbouring speeds")
+            peak = r.get("peak_acceleration_g")
+            confused = max(wrong, key=lambda k: wrong[k]) if wrong else None
+            if peak is not None and r["surface"] in NOMINAL_MU_BY_NAME and confused in NOMINAL_MU_BY_NAME:
+                mu_true, mu_conf = NOMINAL_MU_BY_NAME[r["surface"]], NOMINAL_MU_BY_NAME[confused]
+                if peak < LINEAR_GRIP_SHARE * min(mu_true, mu_conf):
+                    why.append(
+                        f"the run never asks for more than {peak:.2f} g of grip, well below the friction of both "
+                        f"{r['surface']} (mu {mu_true:g}) and {confused} (mu {mu_conf:g}), so the tyres work far "
+                        "from their limit on either road and the channels barely differ"
+                    )
+                    fix.append("add training runs of this kind on both surfaces, or features that see small slip "
+                               "differences (wheel-speed differences, slip ratios)")
             if name.startswith("lstm") and mdoc.get("hyperparameters", {}).get("preset") == "fast":
                 fix.append("train the `thesis` preset (100 epochs)")
             if name.startswith("nadaraya_watson") and not name.endswith("tuned"):

@@ -10,6 +10,7 @@ Schema (version 1; every number in SI units: seconds, bytes)::
       "models": {NAME: {kind, thesis_model, hyperparameters, model_dir, extra}},
       "runs": [                   # one entry per evaluated (test) run, Table 5.9
         {run_id, title, surface, maneuver, target_speed_kmh, queries,
+         peak_acceleration_g,     # max sqrt(Ax^2 + Ay^2) of the run (g), null when unknown
          thesis: {index, title, queries, appendix_figure} | null,
          models: {NAME: {correct, accuracy, mean_predict_seconds, predicted: {ice, wet, dry, none},
                          thesis_correct, thesis_accuracy, thesis_mean_predict_seconds, thesis_figure}}}
@@ -81,6 +82,8 @@ class RunInfo:
     surface: str | None
     maneuver: str | None
     target_speed_kmh: float | None
+    peak_acceleration_g: float | None = None
+    """Largest horizontal acceleration of the run, ``max sqrt(Ax^2 + Ay^2)`` in g: the grip it used."""
 
     @property
     def title(self) -> str:
@@ -254,6 +257,7 @@ def build_results(
                 "maneuver": info.maneuver,
                 "target_speed_kmh": info.target_speed_kmh,
                 "queries": scores[first.name][i].queries,
+                "peak_acceleration_g": info.peak_acceleration_g,
                 "thesis": None
                 if tr is None
                 else {"index": tr.index, "title": tr.title, "queries": tr.queries, "appendix_figure": tr.appendix_figure},

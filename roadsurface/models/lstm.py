@@ -23,8 +23,9 @@ Readings of the thesis (see ``ERRATA.md``):
 
 Training presets (:data:`PRESETS`): ``"thesis"`` is the thesis's schedule (100
 epochs, batch 15, Adam 1e-3, final weights); ``"fast"`` reaches the same
-validation accuracy far sooner (batch 256, one-cycle learning rate, early
-stopping on validation accuracy restoring the best weights); see
+validation accuracy far sooner (batch 512, one-cycle learning rate peaking at
+5e-3, gradient-norm clipping at 1, early stopping on validation accuracy with
+patience 6 restoring the best weights); see
 ``docs/lstm.md`` for the measurement behind it.
 
 Gate layout of every weight matrix is PyTorch's ``(i, f, g, o)`` stacked on
@@ -69,6 +70,9 @@ LSTM_FORMAT = 1
 WEIGHTS_FILE = "weights.safetensors"
 NORMALISER_FILE = "normaliser.json"
 ACTIVATIONS = ("relu", "tanh")
+_SMALL_BATCH = 8
+"""Without onnxruntime, batches up to this size use :func:`numpy_forward` (one Table 5.7
+query 0.36 ms vs PyTorch 0.89 ms; NumPy stays faster up to 8 windows: 1.35 vs 1.65 ms)."""
 
 
 # --------------------------------------------------------------------------- presets
@@ -109,9 +113,10 @@ class TrainingPreset:
 PRESETS: dict[str, TrainingPreset] = {
     # Sec. 5.2: 100 epochs, batch 15; Keras default optimiser Adam(1e-3).
     "thesis": TrainingPreset(epochs=100, batch_size=15, learning_rate=1e-3),
-    # Measured in benchmarks/bench_lstm.py (docs/lstm.md).
+    # Measured in benchmarks/bench_lstm.py (docs/lstm.md): of the variants tried it reached
+    # the thesis preset's validation accuracy soonest; peak 1e-2 without clipping diverged.
     "fast": TrainingPreset(
-        epochs=40, batch_size=256, learning_rate=1e-2, schedule="onecycle", patience=8
+        epochs=15, batch_size=512, learning_rate=5e-3, schedule="onecycle", patience=6, grad_clip=1.0
     ),
 }
 
@@ -324,8 +329,9 @@ def numpy_forward(
 ) -> np.ndarray:
     """Pure-NumPy forward pass of :class:`LSTMNetwork` (inference, no dropout).
 
-    Used for single queries, where it avoids PyTorch's per-operation overhead
-    (about 2.5x faster for one window; ``benchmarks/bench_lstm.py``).
+    The small-batch fallback of ``predict`` when onnxruntime is missing: it
+    avoids PyTorch's per-operation overhead (0.38 vs 0.92 ms for one Table 5.7
+    window; ``benchmarks/bench_lstm.py``).
     ``layers`` and ``head`` come from :func:`numpy_weights` (gates ordered
     ``(i, f, o, g)`` so that one sigmoid covers the three gates); ``x`` is
     (B, W, C); returns the dense layer's pre-activation (B, n_out).
@@ -562,6 +568,7 @@ class _LSTMBase(BaseEstimator):
         self.window_ = window
         self.feature_names_in_ = np.array(feature_names)
         self._np_cache: _NumpyWeights | None = None
+        self._ort_cache: Any = None
         return self
 
     def _n_outputs(self) -> int:
@@ -649,9 +656,9 @@ class _LSTMBase(BaseEstimator):
                         _write_checkpoint(ckpt, best_state or net.state_dict(), epoch, score)
                 else:
                     since_best += 1
-                bar.update(1)
                 bar.set_postfix({k: f"{v[-1]:.4g}" for k, v in history.items()
                                  if v and k not in ("lr", "seconds")}, refresh=False)
+                bar.update(1)
                 if epoch_callback is not None and epoch_callback(epoch, history):
                     stopped_early = True
                     break
@@ -675,11 +682,38 @@ class _LSTMBase(BaseEstimator):
 
     # ---- inference
     def _forward(self, X: Any) -> np.ndarray:
+        """Dense-layer pre-activation of windows ``X``.
+
+        ONNX Runtime runs the exported graph when installed (single query
+        0.12-0.15 ms for Table 5.7, 1.8x PyTorch's batched throughput;
+        ``benchmarks/bench_lstm.py``); without it, NumPy for up to
+        :data:`_SMALL_BATCH` windows and PyTorch (``inference_mode``) beyond.
+        """
         arr = self._check_X(X)
-        if len(arr) <= 4:
+        session = self._ort()
+        if session is not None:
+            return np.asarray(session.run(None, {"windows": arr})[0])
+        if len(arr) <= _SMALL_BATCH:
             return self._forward_numpy(arr)
         with _torch_threads(self.num_threads), torch.inference_mode():
             return _batched(self.network_, torch.from_numpy(arr)).numpy()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_ort_cache"] = None  # an ONNX Runtime session cannot be copied
+        return state
+
+    def _ort(self) -> Any:
+        """The cached ONNX Runtime session of the raw network, or None without onnxruntime."""
+        if self._ort_cache is None:
+            try:
+                from .onnx_export import build_onnx, onnx_session
+
+                threads = 1 if self.num_threads is None else int(self.num_threads)
+                self._ort_cache = onnx_session(build_onnx(self, raw=True).SerializeToString(), threads)
+            except ImportError:
+                self._ort_cache = False
+        return self._ort_cache or None
 
     def _forward_numpy(self, arr: np.ndarray) -> np.ndarray:
         if self._np_cache is None:
@@ -795,6 +829,7 @@ class _LSTMBase(BaseEstimator):
         model.training_ = dict(tr["preset"])
         model.history_ = {k: list(v) for k, v in tr["history"].items()}
         model._np_cache = None
+        model._ort_cache = None
         model._restore_extra(doc)
         if doc.get("normaliser"):
             from ..data.windows import Normaliser
@@ -893,9 +928,9 @@ class LSTMClassifier(ClassifierMixin, _LSTMBase):
     num_threads : int or None, default 1
         Torch intra-op threads in ``fit`` and batched ``predict``; None keeps
         torch's setting. One thread is the default because on a shared,
-        loaded machine torch's OpenMP threads spin against each other: the
-        Table 5.7 network's training step took 13 ms with 1 thread and 840 ms
-        with 2 on the project's 2-core machine under load (docs/lstm.md).
+        loaded machine torch's OpenMP threads spin against each other: a
+        training step (batch 256, a (64, 32) network) took 13 ms with 1 thread
+        and 840 ms with 2 on the project's 2-core machine under load.
     verbose : bool, default False
         Show a progress bar.
 

@@ -37,13 +37,17 @@ def _reorder_gates(a: np.ndarray) -> np.ndarray:
     return np.concatenate([blocks[k] for k in _TORCH_TO_ONNX_GATES], axis=0)
 
 
-def build_onnx(model: Any) -> onnx.ModelProto:
+def build_onnx(model: Any, raw: bool = False) -> onnx.ModelProto:
     """Build the ONNX graph of a fitted :class:`~.lstm.LSTMClassifier` or :class:`~.lstm.LSTMRegressor`.
 
     Parameters
     ----------
     model : LSTMClassifier or LSTMRegressor
         A fitted estimator.
+    raw : bool
+        Output the dense layer's pre-activation (``raw``: logits, or
+        standardised targets) instead; what the estimators' small-batch
+        inference path uses.
 
     Returns
     -------
@@ -87,7 +91,11 @@ def build_onnx(model: Any) -> onnx.ModelProto:
     nodes.append(helper.make_node("Squeeze", [last_h, axes0], ["h_last"]))
     head_w = net.head.weight.detach().numpy()
     head_b = net.head.bias.detach().numpy()
-    if isinstance(model, LSTMClassifier):
+    if raw:
+        nodes.append(helper.make_node("Gemm", ["h_last", const("Wd", head_w), const("bd", head_b)],
+                                      ["raw"], transB=1))
+        out_name = "raw"
+    elif isinstance(model, LSTMClassifier):
         nodes.append(helper.make_node("Gemm", ["h_last", const("Wd", head_w), const("bd", head_b)],
                                       ["logits"], transB=1))
         nodes.append(helper.make_node("Softmax", ["logits"], ["probabilities"], axis=-1))
@@ -138,12 +146,13 @@ def export_onnx(model: Any, path: str | Path, force: bool = False) -> Path:
     return Path(path)
 
 
-def onnx_session(path: str | Path, threads: int = 1) -> Any:
-    """An ONNX Runtime CPU session tuned for low-latency single queries."""
+def onnx_session(path: str | Path | bytes, threads: int = 1) -> Any:
+    """An ONNX Runtime CPU session tuned for low-latency single queries (a file or model bytes)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    source = path if isinstance(path, bytes) else str(path)
+    return ort.InferenceSession(source, sess_options=opts, providers=["CPUExecutionProvider"])

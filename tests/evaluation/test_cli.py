@@ -58,6 +58,13 @@ def test_train_and_evaluate_nadaraya_watson(tmp_path, run_dir):
     assert len(list((out / "figures").glob("measurements_*.png"))) == 3
     r = invoke("evaluate", "--model", str(model_dir), "--runs", str(run_dir), "--out", str(out), "--no-progress")
     assert r.exit_code == 2 and "exists" in r.output
+    tuned = tmp_path / "nw_tuned"
+    r = invoke("train", "--model", "nw", "--tune", "--runs", str(run_dir), "--out", str(tuned), "--no-progress")
+    assert r.exit_code == 0, r.output
+    rec = json.loads((tuned / "training_run.json").read_text())
+    assert rec["name"] == "nadaraya_watson_tuned"
+    assert rec["hyperparameters"]["bandwidth"] == rec["extra"]["tuning"]["bandwidth"]
+    assert json.loads((tuned / "model.json").read_text())["config"]["bandwidth"] == rec["hyperparameters"]["bandwidth"]
     r = invoke("evaluate", "--model", str(tmp_path / "missing"), "--runs", str(run_dir), "--out", str(tmp_path / "e2"))
     assert r.exit_code == 2 and "not a saved model" in r.output
 

@@ -47,6 +47,8 @@ def test_cache_key_depends_on_catalog_simulator_and_seed():
     assert key != pl.run_cache_key(cat, "1.1", 0)
     assert key != pl.run_cache_key(pl.apply_seed(cat, 1), "1.0", 1)
     assert key != pl.run_cache_key(cat.filter(split="test"), "1.0", 0)
+    assert key != pl.run_cache_key(cat, "1.0", 0, simulator_source="edited")
+    assert len(pl.simulator_source_sha256()) == 64
     assert [s.seed for s in pl.apply_seed(cat, 5)][:2] == [s.seed + 5 for s in cat][:2]
 
 
@@ -71,7 +73,8 @@ def test_simulate_cached_reuses_runs_and_refuses_failed_test_runs(tmp_path, monk
     first = pl.simulate_cached(cat, cache_dir=tmp_path, progress=False)
     second = pl.simulate_cached(cat, cache_dir=tmp_path, progress=False)
     assert fake.calls == 1 and second.from_cache and not first.from_cache
-    assert first.folder == second.folder == tmp_path / "runs" / pl.run_cache_key(cat, "fake-1", 0)
+    key = pl.run_cache_key(cat, "fake-1", 0, pl.simulator_source_sha256())
+    assert first.folder == second.folder == tmp_path / "runs" / key
     assert len(second.runs) == 11 and second.failures == {"trainval_dry_double_lane_change_080": "vehicle spun out (test)"}
     pl.simulate_cached(cat, cache_dir=tmp_path, progress=False, use_cache=False)
     assert fake.calls == 2
@@ -133,5 +136,6 @@ def test_reproduce_cli_with_the_real_simulator_and_models(tmp_path):
     assert run["models"]["lstm"]["thesis_correct"] == 40 and run["models"]["nadaraya_watson"]["thesis_correct"] == 44
     assert doc["config"]["simulator_version"] and doc["config"]["runs_from_cache"] is False
     assert (out / "figures" / "measurements_test_wet_side_drift_115.png").stat().st_size > 10_000
+    assert 0.0 < run["peak_acceleration_g"] < 1.2  # a side drift on a wet road: at most about mu g
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 2 and "--force" in again.output

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from roadsurface._io import OutputExistsError
@@ -9,6 +11,7 @@ from roadsurface.data.catalog import Catalog
 from roadsurface.evaluation.report import (
     closing_note,
     fmt_duration,
+    shortfall_notes,
     table_5_9,
     table_5_10,
     table_run_times,
@@ -78,3 +81,20 @@ def test_closing_note_names_the_runs_that_fall_short(results):
     # a near-perfect model does not fall short anywhere
     assert not [ln for ln in note.splitlines() if ln.startswith("- **Nadaraya-Watson re-tuned")
                 and "against the thesis" in ln]
+
+
+def test_closing_note_explains_wet_dry_confusion_by_the_grip_the_run_used(results):
+    doc = json.loads(json.dumps(results))
+    run = doc["runs"][-1]  # 95 km/h S Turn with Clothoids (Dry), 369 queries
+    m = run["models"]["nadaraya_watson"]
+    m.update(correct=269, accuracy=269 / 369, predicted={"ice": 0, "wet": 100, "dry": 269, "none": 0})
+    ice = doc["runs"][0]  # 80 km/h Increasing Steer (Ice)
+    ice["models"]["nadaraya_watson"].update(correct=200, accuracy=200 / 321,
+                                            predicted={"ice": 200, "wet": 121, "dry": 0, "none": 0})
+    run["peak_acceleration_g"], ice["peak_acceleration_g"] = 0.33, 0.099
+    notes = [n for n in shortfall_notes(doc) if n.startswith("- **Nadaraya-Watson (sigma")]
+    s_turn = next(n for n in notes if "S Turn with Clothoids (Dry)" in n)
+    assert "never asks for more than 0.33 g of grip, well below the friction of both dry (mu 0.9) and wet (mu 0.5)" in s_turn
+    # 0.099 g on ice is at ice's limit (0.1), not far from it: no such explanation
+    steer = next(n for n in notes if "Increasing Steer (Ice)" in n)
+    assert "100 as wet" not in steer and "121 as wet" in steer and "grip" not in steer

@@ -142,9 +142,19 @@ def test_classifier_learns_separable_windows(fitted: tuple[LSTMClassifier, np.nd
     proba = clf.predict_proba(X_test)
     assert proba.shape == (len(X_test), 3)
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-5)
-    # single-query path (NumPy) agrees with the batched path (PyTorch)
-    np.testing.assert_allclose(clf.predict_proba(X_test[:1]), proba[:1], atol=1e-5)
+    # predict runs ONNX Runtime; it agrees with PyTorch, and so do the fallbacks
+    with torch.inference_mode():
+        ref = torch.softmax(clf.network_(torch.from_numpy(X_test)), dim=1).numpy()
+    np.testing.assert_allclose(proba, ref, atol=1e-5)
+    np.testing.assert_allclose(clf.predict_proba(X_test[:1]), ref[:1], atol=1e-5)
     assert clf.predict(X_test[:1])[0] == clf.predict(X_test)[0]
+    session = clf._ort_cache
+    clf._ort_cache = False  # as without onnxruntime: NumPy for <= 8 windows, PyTorch beyond
+    try:
+        np.testing.assert_allclose(clf.predict_proba(X_test[:3]), ref[:3], atol=1e-5)
+        np.testing.assert_allclose(clf.predict_proba(X_test), ref, atol=1e-6)
+    finally:
+        clf._ort_cache = session
 
 
 def test_history_and_training_record(fitted: tuple[LSTMClassifier, np.ndarray, np.ndarray]) -> None:
