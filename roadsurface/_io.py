@@ -16,6 +16,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 
 class OutputExistsError(FileExistsError):
     """An output exists and ``force`` was not given."""
@@ -75,3 +77,32 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         raise FileNotFoundError(f"{p}: no such file") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{p}: not valid JSON ({exc})") from None
+
+
+def write_npz(path: str | os.PathLike[str], arrays: dict[str, Any], force: bool = False) -> Path:
+    """Write ``arrays`` to a compressed ``.npz`` atomically (no object arrays: they would need pickle)."""
+    for k, a in arrays.items():
+        if np.asarray(a).dtype == object:
+            raise TypeError(f"array {k!r} has dtype object; store strings as fixed-width str")
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: np.savez would append ".npz" to a name
+            np.savez_compressed(fh, **arrays)
+
+    return atomic_write(path, writer, force=force)
+
+
+def read_npz(path: str | os.PathLike[str], what: str = "array file") -> dict[str, np.ndarray]:
+    """Read every array of an ``.npz`` with ``allow_pickle=False``.
+
+    Raises ``FileNotFoundError`` (``"PATH: no such WHAT"``) or ``ValueError``
+    (``"PATH: not a readable WHAT (...)"``), naming the file.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no such {what}")
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{p}: not a readable {what} ({exc})") from None

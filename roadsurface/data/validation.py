@@ -225,6 +225,33 @@ def _capped(
     return out
 
 
+def _cell_problems(
+    indices: npt.NDArray[np.intp],
+    file: str,
+    code: str,
+    column: str,
+    locate: LocateFn,
+    message: Callable[[int], str],
+    value: Callable[[int], str],
+    more: str,
+) -> list[Problem]:
+    """Problems ``code`` for the cells at ``indices``, capped (see :func:`_capped`).
+
+    Each names its cell's location, ``message(i)`` and ``value(i)``; the summary
+    after the cap reads ``"and N more " + more``.
+    """
+
+    def make(i: int) -> Problem:
+        line, row = locate(i)
+        return Problem(file, code, message(i), column, line, row, value(i))
+
+    def summary(n: int, i: int) -> Problem:
+        line, row = locate(i)
+        return Problem(file, code, f"and {n} more {more}", column, line, row)
+
+    return _capped(indices, make, summary)
+
+
 def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
@@ -286,27 +313,14 @@ def parse_numeric(
     raw = text.to_numpy(dtype=object)
     problems: list[Problem] = []
     bad = np.flatnonzero(np.isnan(values) & ~missing)
-
-    def non_numeric(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "non_numeric", f"{raw[i]!r} is not a number", column, line, row, str(raw[i]))
-
-    def non_numeric_more(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "non_numeric", f"and {n} more non-numeric cell(s) from here on", column, line, row)
-
-    problems += _capped(bad, non_numeric, non_numeric_more)
-    inf = np.flatnonzero(np.isinf(values))
-
-    def infinite(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "infinite", f"value {raw[i]!r} is infinite", column, line, row, str(raw[i]))
-
-    def infinite_more(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "infinite", f"and {n} more infinite value(s) from here on", column, line, row)
-
-    problems += _capped(inf, infinite, infinite_more)
+    problems += _cell_problems(
+        bad, file, "non_numeric", column, locate, lambda i: f"{raw[i]!r} is not a number",
+        lambda i: str(raw[i]), "non-numeric cell(s) from here on",
+    )
+    problems += _cell_problems(
+        np.flatnonzero(np.isinf(values)), file, "infinite", column, locate,
+        lambda i: f"value {raw[i]!r} is infinite", lambda i: str(raw[i]), "infinite value(s) from here on",
+    )
     return NumericColumn(values, missing), problems
 
 
@@ -390,21 +404,12 @@ def check_time_order(time: npt.NDArray[np.float64], file: str, column: str, loca
     bad_pos = np.flatnonzero(np.diff(t[idx]) <= 0) + 1
     bad = idx[bad_pos]
     prev = {int(b): int(idx[p - 1]) for b, p in zip(bad, bad_pos, strict=True)}
-
-    def make(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(
-            file, "time_order",
-            f"time {_fmt(t[i])} s is not after the previous row's {_fmt(t[prev[i]])} s "
-            "(time must increase strictly)",
-            column, line, row, _fmt(t[i]),
-        )
-
-    def more(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "time_order", f"and {n} more row(s) where time does not increase", column, line, row)
-
-    return _capped(bad, make, more)
+    return _cell_problems(
+        bad, file, "time_order", column, locate,
+        lambda i: f"time {_fmt(t[i])} s is not after the previous row's {_fmt(t[prev[i]])} s "
+        "(time must increase strictly)",
+        lambda i: _fmt(t[i]), "row(s) where time does not increase",
+    )
 
 
 def find_gaps(time: npt.NDArray[np.float64]) -> tuple[float, list[TimeGap]]:
@@ -464,22 +469,12 @@ def check_range(
     lo, hi = ch.physical_range
     v = np.asarray(values, dtype=np.float64)
     bad = np.flatnonzero(np.isfinite(v) & ((v < lo) | (v > hi)))
-
-    def make(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(
-            file, "range",
-            f"{name} = {_fmt(v[i])} {ch.unit} is outside the physical range "
-            f"[{_fmt(lo)}, {_fmt(hi)}] {ch.unit}",
-            column, line, row, _fmt(v[i]),
-        )
-
-    def more(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "range", f"and {n} more value(s) outside [{_fmt(lo)}, {_fmt(hi)}] {ch.unit}",
-                       column, line, row)
-
-    return _capped(bad, make, more)
+    return _cell_problems(
+        bad, file, "range", column, locate,
+        lambda i: f"{name} = {_fmt(v[i])} {ch.unit} is outside the physical range "
+        f"[{_fmt(lo)}, {_fmt(hi)}] {ch.unit}",
+        lambda i: _fmt(v[i]), f"value(s) outside [{_fmt(lo)}, {_fmt(hi)}] {ch.unit}",
+    )
 
 
 def check_labels(
@@ -496,52 +491,23 @@ def check_labels(
         rule = f"mu must lie in ({MU_RANGE[0]:g}, {MU_RANGE[1]:g}]"
     else:
         return []
-
-    def make(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "label", f"{name} = {_fmt(v[i])}: {rule}", column, line, row, _fmt(v[i]))
-
-    def more(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, "label", f"and {n} more invalid {name} value(s)", column, line, row)
-
-    return _capped(bad, make, more)
+    return _cell_problems(
+        bad, file, "label", column, locate, lambda i: f"{name} = {_fmt(v[i])}: {rule}",
+        lambda i: _fmt(v[i]), f"invalid {name} value(s)",
+    )
 
 
 # ----------------------------------------------------------------------------- runs
 
 
-def _cell_problems(
-    indices: npt.NDArray[np.intp],
-    file: str,
-    code: str,
-    column: str,
-    locate: LocateFn,
-    message: Callable[[int], str],
-    value: Callable[[int], str],
-    more: str,
-) -> list[Problem]:
-    """Problems for cells at ``indices`` (capped, see :data:`MAX_REPORTS_PER_KIND`)."""
-
-    def make(i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, code, message(i), column, line, row, value(i))
-
-    def summary(n: int, i: int) -> Problem:
-        line, row = locate(i)
-        return Problem(file, code, f"and {n} more {more} from here on", column, line, row)
-
-    return _capped(indices, make, summary)
-
-
 def _check_run_column(v: npt.NDArray[np.float64], name: str, file: str) -> list[Problem]:
     problems = _cell_problems(
         np.flatnonzero(np.isnan(v)), file, "missing_value", name, sample_locator,
-        lambda i: "value is NaN (a run must be complete)", lambda i: "nan", "NaN value(s)",
+        lambda i: "value is NaN (a run must be complete)", lambda i: "nan", "NaN value(s) from here on",
     )
     problems += _cell_problems(
         np.flatnonzero(np.isinf(v)), file, "infinite", name, sample_locator,
-        lambda i: f"value {v[i]} is infinite", lambda i: str(v[i]), "infinite value(s)",
+        lambda i: f"value {v[i]} is infinite", lambda i: str(v[i]), "infinite value(s) from here on",
     )
     if name in CHANNEL_BY_NAME:
         problems += check_range(v, name, file, name, sample_locator)

@@ -302,54 +302,71 @@ def _acc_cell(correct: int | None, queries: int | None, acc: float | None) -> st
     return f"{correct}/{queries} = {fmt_pct(acc)}"
 
 
+def _model_cells(
+    results: Mapping[str, Any], names: Sequence[str], ours: Callable[[str], str], thesis: Callable[[str], str]
+) -> list[str]:
+    """``ours(name)`` for every model, each followed by ``thesis(name)`` where the thesis reports that model."""
+    cells: list[str] = []
+    for name in names:
+        cells.append(ours(name))
+        if results["models"][name].get("thesis_model"):
+            cells.append(thesis(name))
+    return cells
+
+
+def _ours_thesis_header(results: Mapping[str, Any], names: Sequence[str]) -> list[str]:
+    return _model_cells(results, names, lambda n: f"{model_label(n, results['models'][n])}: ours", lambda n: "thesis")
+
+
+def _accuracy_row(results: Mapping[str, Any], names: Sequence[str], run: Mapping[str, Any]) -> list[str]:
+    """One test run's row of Table 5.9."""
+    th = run.get("thesis")
+    ms = run["models"]
+    return [
+        run["title"],
+        f"{run['queries']}" + (f" ({th['queries']})" if th else ""),
+        *_model_cells(
+            results, names,
+            lambda n: _acc_cell(ms[n]["correct"], run["queries"], ms[n]["accuracy"]),
+            lambda n: _acc_cell(ms[n]["thesis_correct"], th["queries"] if th else None, ms[n]["thesis_accuracy"]),
+        ),
+    ]
+
+
 def table_5_9(results: Mapping[str, Any]) -> str:
     """Table 5.9 in Markdown: per-run accuracy, ours and the thesis's, for every model."""
     names = list(results["summary"])
-    header = ["Test simulation", "Queries (thesis)"]
-    for name in names:
-        lab = model_label(name, results["models"][name])
-        header.append(f"{lab}: ours")
-        if results["models"][name].get("thesis_model"):
-            header.append("thesis")
-    rows = []
-    for r in results["runs"]:
-        th = r.get("thesis")
-        q = f"{r['queries']}" + (f" ({th['queries']})" if th else "")
-        row = [r["title"], q]
-        for name in names:
-            m = r["models"][name]
-            row.append(_acc_cell(m["correct"], r["queries"], m["accuracy"]))
-            if results["models"][name].get("thesis_model"):
-                row.append(_acc_cell(m["thesis_correct"], th["queries"] if th else None, m["thesis_accuracy"]))
-        rows.append(row)
-    total = ["**All runs**", str(sum(r["queries"] for r in results["runs"]))]
-    for name in names:
+    header = ["Test simulation", "Queries (thesis)", *_ours_thesis_header(results, names)]
+    rows = [_accuracy_row(results, names, r) for r in results["runs"]]
+
+    def thesis_total(name: str) -> str:
+        t = results["summary"][name].get("thesis_same_runs")
+        return _acc_cell(t["correct"], t["queries"], t["accuracy"]) if t else "-"
+
+    def our_total(name: str) -> str:
         s = results["summary"][name]
-        total.append(f"**{_acc_cell(s['correct'], s['queries'], s['accuracy'])}**")
-        if results["models"][name].get("thesis_model"):
-            t = s.get("thesis_same_runs")
-            total.append(_acc_cell(t["correct"], t["queries"], t["accuracy"]) if t else "-")
-    rows.append(total)
+        return f"**{_acc_cell(s['correct'], s['queries'], s['accuracy'])}**"
+
+    rows.append(["**All runs**", str(sum(r["queries"] for r in results["runs"])),
+                 *_model_cells(results, names, our_total, thesis_total)])
     return _table(header, rows)
+
+
+def _run_time_row(results: Mapping[str, Any], names: Sequence[str], run: Mapping[str, Any]) -> list[str]:
+    """One test run's row of :func:`table_run_times`."""
+    ms = run["models"]
+    return [run["title"], *_model_cells(
+        results, names,
+        lambda n: fmt_seconds(ms[n]["mean_predict_seconds"]),
+        lambda n: fmt_seconds(ms[n]["thesis_mean_predict_seconds"]),
+    )]
 
 
 def table_run_times(results: Mapping[str, Any]) -> str:
     """Mean single-query prediction time per test run, ours and the thesis's (Sections 5.2, 5.3 text)."""
     names = list(results["summary"])
-    header = ["Test simulation"]
-    for name in names:
-        header.append(f"{model_label(name, results['models'][name])}: ours")
-        if results["models"][name].get("thesis_model"):
-            header.append("thesis")
-    rows = []
-    for r in results["runs"]:
-        row = [r["title"]]
-        for name in names:
-            m = r["models"][name]
-            row.append(fmt_seconds(m["mean_predict_seconds"]))
-            if results["models"][name].get("thesis_model"):
-                row.append(fmt_seconds(m["thesis_mean_predict_seconds"]))
-        rows.append(row)
+    header = ["Test simulation", *_ours_thesis_header(results, names)]
+    rows = [_run_time_row(results, names, r) for r in results["runs"]]
     return _table(header, rows)
 
 

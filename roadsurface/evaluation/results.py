@@ -53,7 +53,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import __version__
-from .._io import atomic_path, read_json, write_json
+from .._io import read_json, read_npz, write_json, write_npz
 from ..data.surfaces import SURFACE_NAMES
 from .metrics import (
     DRASTICALLY_DIFFERENT_MANEUVERS,
@@ -451,19 +451,9 @@ def save_predictions(path: str | Path, evaluations: Sequence[ModelEvaluation], f
         arrays[f"{ev.name}/query_seconds"] = ev.query_seconds
         if ev.proba is not None:
             arrays[f"{ev.name}/proba"] = np.asarray(ev.proba, dtype=np.float64)
-    with atomic_path(path, force=force) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
-    return Path(path)
+    return write_npz(path, arrays, force=force)
 
 
 def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
     """Read a file written by :func:`save_predictions` (``allow_pickle=False``)."""
-    p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: no such predictions file")
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
-        raise ValueError(f"{p}: not a predictions file ({exc})") from None
+    return read_npz(path, "predictions file")

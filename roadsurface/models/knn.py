@@ -25,12 +25,24 @@ import pandas as pd
 from sklearn.base import ClassifierMixin, RegressorMixin
 
 from .neighbors import Neighbourhoods
-from .neighbors._estimator import InstanceModel, as_features, as_vector
+from .neighbors._estimator import SingleTargetModel
 from .persistence import register_model
 
 
-class _KNNBase(InstanceModel):
+class _KNNBase(SingleTargetModel):
     n_neighbors: int
+
+    def __init__(
+        self,
+        n_neighbors: int = 5,
+        backend: str = "auto",
+        backend_options: dict[str, Any] | None = None,
+        feature_names: Sequence[str] | None = None,
+    ) -> None:
+        self.n_neighbors = n_neighbors
+        self.backend = backend
+        self.backend_options = backend_options
+        self.feature_names = feature_names
 
     def _check_params(self) -> None:
         if self.n_neighbors is None:
@@ -91,21 +103,7 @@ class KNNClassifier(ClassifierMixin, _KNNBase):  # type: ignore[misc]
     ['Blue']
     """
 
-    _targets = ("y",)
-
-    def __init__(
-        self,
-        n_neighbors: int = 5,
-        backend: str = "auto",
-        backend_options: dict[str, Any] | None = None,
-        feature_names: Sequence[str] | None = None,
-    ) -> None:
-        self.n_neighbors = n_neighbors
-        self.backend = backend
-        self.backend_options = backend_options
-        self.feature_names = feature_names
-
-    def _labels(self, y: npt.ArrayLike, n: int) -> np.ndarray:
+    def _targets_of(self, y: npt.ArrayLike, n: int) -> dict[str, np.ndarray]:
         arr = np.asarray(y)
         if arr.ndim != 1 or arr.shape[0] != n:
             raise ValueError(f"y must have shape ({n},), got {arr.shape}")
@@ -113,52 +111,29 @@ class KNNClassifier(ClassifierMixin, _KNNBase):  # type: ignore[misc]
             arr = arr.astype(str)
         if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
             raise ValueError("y contains a non-finite label")
-        return arr
+        return {"y": arr}
 
-    def fit(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> KNNClassifier:
-        """Store the labelled training points.
-
-        Returns
-        -------
-        self
-        """
-        self._check_params()
-        X2, shape = as_features(X)
-        labels = self._labels(y, X2.shape[0])
-        self._store_training(X2, shape, {"y": labels}, run_ids, times)
+    def _store_training(
+        self, X2: np.ndarray, shape: tuple[int, ...], targets: dict[str, np.ndarray],
+        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
+    ) -> None:
+        super()._store_training(X2, shape, targets, run_ids, times)
         self._update_classes()
-        return self
 
     def _update_classes(self) -> None:
         self.classes_, self._codes = np.unique(self._meta_col("y"), return_inverse=True)
 
-    def _restore(self, arrays: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
-        super()._restore(arrays, shape)
-        self._update_classes()
-
-    def add(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> KNNClassifier:
-        """Append labelled points; they count at the next query (no refit).
-
-        Returns
-        -------
-        self
-        """
-        X2, _ = as_features(X, "X (added)")
-        labels = self._labels(y, X2.shape[0])
-        old = self._meta["y"].data
+    def _append(
+        self, X: npt.ArrayLike, targets: dict[str, np.ndarray],
+        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
+    ) -> None:
+        labels, old = targets["y"], self._meta["y"].data
         if labels.dtype.kind == "U" and old.dtype.kind == "U" and labels.dtype.itemsize > old.dtype.itemsize:
             from .neighbors import TrainingStore
 
             self._meta["y"] = TrainingStore(old.astype(labels.dtype))
-        self._append(X, {"y": labels}, run_ids, times)
+        super()._append(X, targets, run_ids, times)
         self._update_classes()
-        return self
 
     def _votes(self, X: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         d, idx = self._knn(X)
@@ -203,49 +178,6 @@ class KNNRegressor(RegressorMixin, _KNNBase):  # type: ignore[misc]
     >>> KNNRegressor(n_neighbors=3).fit(X, X[:, 0] ** 2).predict([[4.0]]).tolist()
     [16.666666666666668]
     """
-
-    _targets = ("y",)
-
-    def __init__(
-        self,
-        n_neighbors: int = 5,
-        backend: str = "auto",
-        backend_options: dict[str, Any] | None = None,
-        feature_names: Sequence[str] | None = None,
-    ) -> None:
-        self.n_neighbors = n_neighbors
-        self.backend = backend
-        self.backend_options = backend_options
-        self.feature_names = feature_names
-
-    def fit(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> KNNRegressor:
-        """Store the training points and numerical labels.
-
-        Returns
-        -------
-        self
-        """
-        self._check_params()
-        X2, shape = as_features(X)
-        self._store_training(X2, shape, {"y": as_vector(y, X2.shape[0], "y")}, run_ids, times)
-        return self
-
-    def add(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> KNNRegressor:
-        """Append points; they count at the next query (no refit).
-
-        Returns
-        -------
-        self
-        """
-        X2, _ = as_features(X, "X (added)")
-        self._append(X, {"y": as_vector(y, X2.shape[0], "y")}, run_ids, times)
-        return self
 
     def predict(self, X: npt.ArrayLike) -> np.ndarray:
         """Mean label of the K nearest points, ``(n,)``."""

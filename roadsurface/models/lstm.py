@@ -957,32 +957,7 @@ class LSTMClassifier(ClassifierMixin, _LSTMBase):
 
     _monitor_name = "val_accuracy"
 
-    def __init__(
-        self,
-        hidden_sizes: Sequence[int] = (130, 30, 125, 115),
-        cell_activation: str = "relu",
-        dropout: float = 0.5,
-        l1: float = 1e-4,
-        preset: str = "fast",
-        epochs: int | None = None,
-        batch_size: int | None = None,
-        learning_rate: float | None = None,
-        patience: int | None = -1,
-        validation_fraction: float = 0.1,
-        checkpoint_dir: str | None = None,
-        feature_names: Sequence[str] | None = None,
-        normaliser: Any = None,
-        random_state: int = 0,
-        num_threads: int | None = 1,
-        verbose: bool = False,
-    ) -> None:
-        super().__init__(
-            hidden_sizes=hidden_sizes, cell_activation=cell_activation, dropout=dropout, l1=l1,
-            preset=preset, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
-            patience=patience, validation_fraction=validation_fraction, checkpoint_dir=checkpoint_dir,
-            feature_names=feature_names, normaliser=normaliser, random_state=random_state,
-            num_threads=num_threads, verbose=verbose,
-        )
+    # __init__ is _LSTMBase's: its defaults are this classifier's (Table 5.7).
 
     def _n_outputs(self) -> int:
         return len(self.classes_)

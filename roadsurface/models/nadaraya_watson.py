@@ -51,7 +51,7 @@ from sklearn.base import ClassifierMixin, RegressorMixin
 
 from ..data.surfaces import N_SURFACES, NOMINAL_MU, MuToSurface, Surface
 from .neighbors import Neighbourhoods
-from .neighbors._estimator import InstanceModel, as_features, as_vector
+from .neighbors._estimator import InstanceModel, SingleTargetModel, as_vector
 from .persistence import register_model
 
 Kernel = Callable[[np.ndarray], np.ndarray]
@@ -142,10 +142,25 @@ def _check_nw_params(model: Any) -> None:
 class _NWBase(InstanceModel):
     """Shared prediction machinery of the NW regressor and classifier."""
 
-    bandwidth: float
-    radius: float | None
-    kernel: str
-    on_empty: str
+    def __init__(
+        self,
+        bandwidth: float = 0.505,
+        n_neighbors: int | None = 10,
+        radius: float | None = None,
+        kernel: str = "gaussian",
+        backend: str = "auto",
+        backend_options: dict[str, Any] | None = None,
+        feature_names: Sequence[str] | None = None,
+        on_empty: str = "raise",
+    ) -> None:
+        self.bandwidth = bandwidth
+        self.n_neighbors = n_neighbors
+        self.radius = radius
+        self.kernel = kernel
+        self.backend = backend
+        self.backend_options = backend_options
+        self.feature_names = feature_names
+        self.on_empty = on_empty
 
     def _check_params(self) -> None:
         _check_nw_params(self)
@@ -178,23 +193,37 @@ class _NWBase(InstanceModel):
             f"queries {shown}. Widen the radius/bandwidth, use n_neighbors, or on_empty='nan'."
         )
 
-    def _aggregate(self, X: npt.ArrayLike, target: str) -> np.ndarray:
-        """Eq. 4.9 of the stored ``target`` for each query."""
-        vals = self._meta_col(target).astype(np.float64)
+    def _per_query(
+        self, X: npt.ArrayLike,
+        estimate: Callable[[Neighbourhoods, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+        sample_shape: tuple[int, ...] = (),
+    ) -> np.ndarray:
+        """``estimate(nb, q, w, ok)`` of every block of queries, NaN where a query has no estimate.
+
+        ``q`` is the query of each neighbour entry, ``w`` its normalised weight
+        and ``ok`` the entries of queries that have an estimate; ``estimate``
+        returns one value (of ``sample_shape``) per query of the block. With
+        ``on_empty="raise"`` a query without an estimate raises instead.
+        """
         parts: list[np.ndarray] = []
         empties: list[np.ndarray] = []
         for s, nb, w, empty in self._weighted(X):
             q = nb.query_of()
-            ok = ~empty[q]
-            est = np.bincount(q[ok], weights=w[ok] * vals[nb.indices[ok]], minlength=nb.n_queries).astype(np.float64)
+            est = estimate(nb, q, w, ~empty[q]).astype(np.float64)
             est[empty] = np.nan
             parts.append(est)
             empties.append(np.flatnonzero(empty) + s)
-        out = np.concatenate(parts) if parts else np.zeros(0)
+        out = np.concatenate(parts) if parts else np.zeros((0, *sample_shape))
         bad = np.concatenate(empties) if empties else np.zeros(0, np.int64)
         if bad.size and self.on_empty == "raise":
-            raise self._empty_error(bad, out.size)
+            raise self._empty_error(bad, len(out))
         return out
+
+    def _aggregate(self, X: npt.ArrayLike, target: str) -> np.ndarray:
+        """Eq. 4.9 of the stored ``target`` for each query."""
+        vals = self._meta_col(target).astype(np.float64)
+        return self._per_query(X, lambda nb, q, w, ok: np.bincount(
+            q[ok], weights=w[ok] * vals[nb.indices[ok]], minlength=nb.n_queries))
 
     def explain(self, X: npt.ArrayLike) -> pd.DataFrame:
         """Every neighbour of every query, with its provenance, distance and weight.
@@ -220,7 +249,7 @@ class _NWBase(InstanceModel):
 
 
 @register_model("nadaraya_watson")
-class NadarayaWatsonRegressor(RegressorMixin, _NWBase):  # type: ignore[misc]
+class NadarayaWatsonRegressor(RegressorMixin, _NWBase, SingleTargetModel):  # type: ignore[misc]
     """Nadaraya-Watson kernel regression (eq. 4.9, Algorithms 3 and 4).
 
     Parameters
@@ -263,67 +292,6 @@ class NadarayaWatsonRegressor(RegressorMixin, _NWBase):  # type: ignore[misc]
     """
 
     _targets = ("y",)
-
-    def __init__(
-        self,
-        bandwidth: float = 0.505,
-        n_neighbors: int | None = 10,
-        radius: float | None = None,
-        kernel: str = "gaussian",
-        backend: str = "auto",
-        backend_options: dict[str, Any] | None = None,
-        feature_names: Sequence[str] | None = None,
-        on_empty: str = "raise",
-    ) -> None:
-        self.bandwidth = bandwidth
-        self.n_neighbors = n_neighbors
-        self.radius = radius
-        self.kernel = kernel
-        self.backend = backend
-        self.backend_options = backend_options
-        self.feature_names = feature_names
-        self.on_empty = on_empty
-
-    def fit(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> NadarayaWatsonRegressor:
-        """Store the training data (there is no training phase, Chapter 4).
-
-        Parameters
-        ----------
-        X : array of shape (n, W, C) or (n, d)
-            Training windows or features.
-        y : array of shape (n,)
-            Numerical targets.
-        run_ids : array of str, optional
-            Run of each sample (for :meth:`explain`).
-        times : array of float, optional
-            Time of each sample in its run, s.
-
-        Returns
-        -------
-        self
-        """
-        self._check_params()
-        X2, shape = as_features(X)
-        y_arr = as_vector(y, X2.shape[0], "y")
-        self._store_training(X2, shape, {"y": y_arr}, run_ids, times)
-        return self
-
-    def add(
-        self, X: npt.ArrayLike, y: npt.ArrayLike,
-        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
-    ) -> NadarayaWatsonRegressor:
-        """Append training data; it counts at the next query (no refit).
-
-        Returns
-        -------
-        self
-        """
-        X2, _ = as_features(X, "X (added)")
-        self._append(X, {"y": as_vector(y, X2.shape[0], "y")}, run_ids, times)
-        return self
 
     def predict(self, X: npt.ArrayLike) -> np.ndarray:
         """Nadaraya-Watson estimate (eq. 4.9) for each query.
@@ -381,14 +349,10 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
         on_empty: str = "raise",
         mu_boundaries: tuple[float, float] = (0.4, 0.7),
     ) -> None:
-        self.bandwidth = bandwidth
-        self.n_neighbors = n_neighbors
-        self.radius = radius
-        self.kernel = kernel
-        self.backend = backend
-        self.backend_options = backend_options
-        self.feature_names = feature_names
-        self.on_empty = on_empty
+        super().__init__(
+            bandwidth=bandwidth, n_neighbors=n_neighbors, radius=radius, kernel=kernel, backend=backend,
+            backend_options=backend_options, feature_names=feature_names, on_empty=on_empty,
+        )
         self.mu_boundaries = mu_boundaries
 
     def _check_params(self) -> None:
@@ -402,7 +366,8 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
         return MuToSurface(float(b[0]), float(b[1]))
 
     @staticmethod
-    def _surfaces_and_mu(y: npt.ArrayLike, mu: npt.ArrayLike | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def _surfaces_and_mu(y: npt.ArrayLike, mu: npt.ArrayLike | None, n: int) -> dict[str, np.ndarray]:
+        """The stored targets ``surface`` and ``mu`` (default: each surface's nominal mu)."""
         ys = np.asarray(y)
         if ys.ndim != 1 or ys.shape[0] != n:
             raise ValueError(f"y must have shape ({n},), got {ys.shape}")
@@ -420,7 +385,7 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
             mu_arr = table[ys]
         else:
             mu_arr = as_vector(mu, n, "mu")
-        return ys, mu_arr
+        return {"surface": ys, "mu": mu_arr}
 
     def fit(
         self, X: npt.ArrayLike, y: npt.ArrayLike, mu: npt.ArrayLike | None = None,
@@ -444,11 +409,8 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
         -------
         self
         """
-        self._check_params()
-        X2, shape = as_features(X)
-        ys, mu_arr = self._surfaces_and_mu(y, mu, X2.shape[0])
+        self._fit_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
         self.classes_ = np.arange(N_SURFACES, dtype=np.int64)
-        self._store_training(X2, shape, {"surface": ys, "mu": mu_arr}, run_ids, times)
         return self
 
     def _restore(self, arrays: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
@@ -465,9 +427,7 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
         -------
         self
         """
-        X2, _ = as_features(X, "X (added)")
-        ys, mu_arr = self._surfaces_and_mu(y, mu, X2.shape[0])
-        self._append(X, {"surface": ys, "mu": mu_arr}, run_ids, times)
+        self._add_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
         return self
 
     def predict_mu(self, X: npt.ArrayLike) -> np.ndarray:
@@ -502,20 +462,6 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
             Columns ice, wet, dry; rows sum to 1 (NaN without an estimate).
         """
         surf = self._meta_col("surface").astype(np.int64)
-        parts: list[np.ndarray] = []
-        bad: list[np.ndarray] = []
-        for s, nb, w, empty in self._weighted(X):
-            q = nb.query_of()
-            ok = ~empty[q]
-            p = np.bincount(
-                q[ok] * N_SURFACES + surf[nb.indices[ok]], weights=w[ok],
-                minlength=nb.n_queries * N_SURFACES,
-            ).astype(np.float64).reshape(nb.n_queries, N_SURFACES)
-            p[empty] = np.nan
-            parts.append(p)
-            bad.append(np.flatnonzero(empty) + s)
-        out = np.concatenate(parts) if parts else np.zeros((0, N_SURFACES))
-        badi = np.concatenate(bad) if bad else np.zeros(0, np.int64)
-        if badi.size and self.on_empty == "raise":
-            raise self._empty_error(badi, len(out))
-        return out
+        return self._per_query(X, lambda nb, q, w, ok: np.bincount(
+            q[ok] * N_SURFACES + surf[nb.indices[ok]], weights=w[ok], minlength=nb.n_queries * N_SURFACES,
+        ).reshape(nb.n_queries, N_SURFACES), (N_SURFACES,))

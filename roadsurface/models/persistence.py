@@ -28,7 +28,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from .. import __version__
-from .._io import OutputExistsError, read_json, write_json
+from .._io import OutputExistsError, read_json, read_npz, write_json, write_npz
 from ..data.channels import CHANNEL_NAMES
 
 MODEL_FILE = "model.json"
@@ -159,18 +159,12 @@ def load_model(folder: str | Path) -> Any:
 
 def save_npz(path: Path, **arrays: np.ndarray) -> None:
     """Write arrays to ``.npz`` (no object arrays: they would need pickle)."""
-    for k, a in arrays.items():
-        if np.asarray(a).dtype == object:
-            raise TypeError(f"array {k!r} has dtype object; store strings as fixed-width str")
-    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+    write_npz(path, arrays, force=True)
 
 
 def load_npz(path: Path) -> dict[str, np.ndarray]:
     """Read an ``.npz`` written by :func:`save_npz`, with ``allow_pickle=False``."""
-    if not path.exists():
-        raise ModelFileError(f"{path}: missing")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
-        raise ModelFileError(f"{path}: corrupt array file ({exc})") from None
+        return read_npz(path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise ModelFileError(str(exc)) from None

@@ -60,12 +60,19 @@ from .maneuvers import PATH_STEP_M, ManeuverPlan, plan_maneuver
 from .noise import SensorNoise
 from .road import Road
 from .sampling import TriangleDecimator
-from .tyre import TyreParams, default_tyre, friction_scale, read_tir, rolling_resistance_moment
+from .tyre import (
+    TyreParams,
+    default_tyre,
+    friction_scale,
+    read_tir,
+    rolling_resistance_moment,
+    slip_stiffness_scale,
+)
 from .vehicle import VehicleParams, default_vehicle
 
 FloatArray = npt.NDArray[np.float64]
 
-SIMULATOR_VERSION = "1.0.0"
+SIMULATOR_VERSION = "1.2.0"
 """Version of the simulator's physics and maneuvers; part of every cache key."""
 
 DT = 0.001  # s, integration step
@@ -266,6 +273,12 @@ def simulate_plans(
     uniform = all(r.is_uniform for r in roads)
     mu_run = np.array([r.mu for r in roads])
     lam_uniform = np.repeat(friction_scale(model.tyre, mu_run)[:, None], 4, axis=1)
+
+    def stiffness(mu: FloatArray) -> FloatArray:
+        """Road scaling of the slip stiffnesses under each wheel (tyre.slip_stiffness_scale)."""
+        w = vehicle.wheels
+        return slip_stiffness_scale(mu, w.stiffness_reference_mu, w.stiffness_friction_exponent)
+
     geo = model.geo
 
     def wheel_mu(t: float) -> FloatArray:
@@ -283,6 +296,7 @@ def simulate_plans(
     failures: dict[int, str] = {}
     mu_w = wheel_mu(0.0)
     lam = lam_uniform if uniform else friction_scale(model.tyre, mu_w)
+    lam_k = stiffness(mu_w)
     rows = np.arange(n)
     n_steps = dec.n_steps
     report_every = max(1, n_steps // 200)
@@ -335,6 +349,7 @@ def simulate_plans(
         if not uniform and r == 0:
             mu_w = wheel_mu(t)
             lam = friction_scale(model.tyre, mu_w)
+            lam_k = stiffness(mu_w)
 
         # ---- instantaneous outputs at sample times ----
         k, rr = divmod(i, steps_per_sample)
@@ -344,7 +359,7 @@ def simulate_plans(
             instant[:, k, 2:6] = mu_w
 
         # ---- physics ----
-        out = step(model, s, lam, s.throttle, s.brake_pedal, dt)
+        out = step(model, s, lam, s.throttle, s.brake_pedal, dt, lambda_k=lam_k)
         _fill(buf, s, out)
         dec.add(i, buf)
 

@@ -330,12 +330,14 @@ def step(
     throttle_cmd: FloatArray,
     pedal: FloatArray,
     dt: float,
+    lambda_k: FloatArray | float = 1.0,
 ) -> StepOutput:
     """Advance ``s`` (in place) by ``dt`` seconds; returns the step's tyre forces and torques.
 
     ``throttle_cmd`` and ``pedal`` are the actuator positions for this step
     (after the driver's lags); ``lambda_mu`` (n, 4) is the friction scale
-    under each wheel. The steering-wheel angle is ``s.steer_sw``.
+    under each wheel and ``lambda_k`` the road's scaling of the slip
+    stiffnesses (:func:`~.tyre.slip_stiffness_scale`). The steering-wheel angle is ``s.steer_sw``.
     """
     v, tyre, geo = model.vehicle, model.tyre, model.geo
     body, wh, pt = v.body, v.wheels, v.powertrain
@@ -357,7 +359,7 @@ def step(
     sigma_a = np.maximum(sigma_a, 0.05)
     kappa = clip(s.deflection_long / sigma_k, -1.0, 1.5)
     alpha = np.arctan(s.deflection_lat / sigma_a)
-    fx, fy, mz = tyre_forces(tyre, kappa, alpha, fz, lambda_mu=lambda_mu, vx=v_cx)
+    fx, fy, mz = tyre_forces(tyre, kappa, alpha, fz, lambda_mu=lambda_mu, lambda_k=lambda_k, vx=v_cx)
     v_sx = v_cx - s.omega * r_e  # longitudinal slip velocity (m/s)
     blend = low_speed_blend(v_cx, wh.low_speed_threshold_m_s)
     f_limit = model.mu_x_ref * lambda_mu * fz

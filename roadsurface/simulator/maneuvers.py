@@ -21,9 +21,13 @@ below is a keyword argument of the maneuver's builder, see
 ``s_turn_clothoids``
     Two clothoid turns in an S (Fig. A.4): curvature linear in arc length
     from 0 to +k_max (length Lc), to -k_max (2 Lc) and back to 0 (Lc), so the
-    path is G2-continuous. The road is designed for its speed: k_max =
-    a_design / v^2 with a_design = 0.35 g (a wet or dry road is drivable, ice
-    is not) and Lc = 2.5 s x v. Closed loop.
+    path is G2-continuous. The road is one fixed geometry driven at every
+    target speed, as a test track's S-curve is: minimum radius 300 m
+    (``k_max = 1/300``) and clothoid length Lc = 120 m, so the lateral
+    acceleration asked for grows with v^2 (0.32 g at 110 km/h, 1.27 g at
+    220 km/h) and the wet road saturates from about 140 km/h, the dry one from
+    about 185 km/h - "measurements became more distinct between different road
+    surfaces at higher speeds" (Sec. 5.2). Closed loop.
 ``brake_in_turn``
     Lead-in, a clothoid entry (1.5 s x v) into a constant-radius left turn
     designed for 0.3 g at the target speed; 1 s after entering the arc the
@@ -290,8 +294,8 @@ def _extend(path: Path, v: float, duration: float) -> Path:
 
 def _s_turn(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
     v = _speed_for(v, "s_turn_clothoids")
-    k_max = o["design_lateral_accel_g"] * G / (v * v)
-    lc = max(30.0, o["clothoid_time_s"] * v)
+    k_max = 1.0 / o["min_radius_m"]
+    lc = o["clothoid_length_m"]
     s0 = _lead_in(v)
 
     def kappa(s: FloatArray) -> FloatArray:
@@ -408,7 +412,7 @@ def _accelerate_and_brake(v: float | None, mu: float, duration: float | None, dt
 MANEUVER_OPTIONS: dict[str, dict[str, Any]] = {
     "double_lane_change": {"offset_m": 3.5, "transition_out_m": 40.0, "hold_m": 25.0, "transition_back_m": 40.0},
     "side_drift": {"offset_m": 3.5, "transition_out_m": 30.0, "transition_back_m": 30.0},
-    "s_turn_clothoids": {"design_lateral_accel_g": 0.35, "clothoid_time_s": 2.5},
+    "s_turn_clothoids": {"min_radius_m": 300.0, "clothoid_length_m": 120.0},
     "brake_in_turn": {"design_lateral_accel_g": 0.3, "brake_delay_s": 1.0, "brake_pedal": 0.25, "brake_ramp_s": 0.5},
     "sine_sweep_steer": {"start_s": 1.0, "amplitude_deg": 90.0, "end_amplitude_fraction": 0.4,
                          "start_frequency_hz": 0.2, "end_frequency_hz": 1.0},

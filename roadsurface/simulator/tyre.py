@@ -108,6 +108,10 @@ def _is_zero(x: Any) -> bool:
     return isinstance(x, float | int) and x == 0.0
 
 
+def _is_one(x: Any) -> bool:
+    return not isinstance(x, np.ndarray) and x == 1.0
+
+
 def _abs(x: Any) -> Any:
     """|x|, staying a Python float for a Python float (cheaper scalar arithmetic)."""
     return abs(x) if isinstance(x, float | int) else np.abs(x)
@@ -253,6 +257,7 @@ def tyre_forces(
     *,
     gamma: ArrayLike = 0.0,
     lambda_mu: ArrayLike = 1.0,
+    lambda_k: ArrayLike = 1.0,
     vx: ArrayLike | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Steady-state tyre forces and aligning moment, MF 5.2 combined slip.
@@ -272,6 +277,9 @@ def tyre_forces(
     lambda_mu : array_like, default 1
         Road-friction scaling (>= 0), applied as LMUX = LMUY = lambda_mu times the
         file's LMUX / LMUY (see :func:`friction_scale`); 0 is a frictionless road.
+    lambda_k : array_like, default 1
+        Road scaling of the slip stiffnesses (> 0), applied as LKX = LKY =
+        lambda_k times the file's LKX / LKY (see :func:`slip_stiffness_scale`).
     vx : array_like, optional
         Wheel-centre forward speed (m/s); only its sign is used (rolling backwards
         reverses the trail and residual torque). ``None`` means forward.
@@ -294,6 +302,7 @@ def tyre_forces(
     fz = np.maximum(_as_float(Fz), 0.0)  # N; a lifted wheel carries no load
     gam = _scalar_or_array(gamma)
     lam = _scalar_or_array(lambda_mu)
+    lam_k = _scalar_or_array(lambda_k)
     if vx is None:
         sgn_vx: Any = 1.0
     else:
@@ -321,6 +330,8 @@ def tyre_forces(
         e_x = e_x * (1.0 - p.pex4 * np.sign(kappa_x))
     e_x = _cap_one(e_x)  # <= 1
     k_x = _kx(p, fz, dfz)  # slip stiffness (4.E15), N
+    if not _is_one(lam_k):
+        k_x = k_x * lam_k  # road scaling LKX
     b_x = k_x / (c_x * d_x + _EPS_FORCE)  # stiffness factor (4.E16), -
     fx0 = d_x * _sin_mf(b_x, c_x, e_x, kappa_x)  # (4.E9), N
     svx_coeff = _lin(p.pvx1, p.pvx2, dfz)  # vertical shift S_Vx / Fz (4.E18), -
@@ -339,6 +350,8 @@ def tyre_forces(
         e_y = e_y * (1.0 - e_y_asym * np.sign(alpha_y))
     e_y = _cap_one(e_y)  # <= 1
     k_y = _ky(p, fz, fz0p, gamma_y)  # cornering stiffness (4.E25, MF 5.2), N/rad
+    if not _is_one(lam_k):
+        k_y = k_y * lam_k  # road scaling LKY
     b_y = k_y / (c_y * d_y + _EPS_FORCE)  # stiffness factor (4.E26), 1/rad
     fy0 = d_y * _sin_mf(b_y, c_y, e_y, alpha_y)  # (4.E19), N
     svy_coeff = _lin(p.pvy1, p.pvy2, dfz) * p.lvy + _lin(p.pvy3, p.pvy4, dfz) * gamma_y
@@ -363,7 +376,7 @@ def tyre_forces(
     sht = _lin(p.qhz1, p.qhz2, dfz) + _lin(p.qhz3, p.qhz4, dfz) * gamma_z  # (4.E35), rad
     alpha_t = alpha_s if _is_zero(sht) else alpha_s + sht  # (4.E34)
     b_t = _quad(p.qbz1, p.qbz2, p.qbz3, dfz) * (  # trail slope factor (4.E40, MF 5.2), 1/rad
-        (1.0 + p.qbz4 * gamma_z + p.qbz5 * _abs(gamma_z)) * p.lky / (lmuy + _EPS_MU)
+        (1.0 + p.qbz4 * gamma_z + p.qbz5 * _abs(gamma_z)) * (p.lky * lam_k) / (lmuy + _EPS_MU)
     )
     c_t = p.qcz1  # (4.E41)
     d_t = fz * _lin(p.qdz1, p.qdz2, dfz) * (  # peak trail (4.E42-4.E43), m
@@ -399,7 +412,7 @@ def tyre_forces(
         d_r = fz * d_r_coeff * ((r0 * lmuy) * cos_alpha)  # (4.E47, MF 5.2), N m
         if vx is not None:
             d_r = d_r * sgn_vx
-        b_r = p.qbz9 * p.lky / (lmuy + _EPS_MU)  # (4.E45), 1/rad
+        b_r = p.qbz9 * (p.lky * lam_k) / (lmuy + _EPS_MU)  # (4.E45), 1/rad
         if p.qbz10 != 0.0:
             b_r = b_r + p.qbz10 * b_y * c_y
         shf = shy if _is_zero(svy) else shy + svy / k_y_reg  # (4.E38), rad
@@ -408,7 +421,8 @@ def tyre_forces(
         b_r_a = b_r * alpha_r_eq
         mz = mz + d_r / np.sqrt(1.0 + b_r_a * b_r_a)  # (4.E71-4.E72), N m
     shape = np.broadcast_shapes(
-        kappa_a.shape, alpha_a.shape, fz.shape, np.shape(gam), np.shape(lam), np.shape(sgn_vx)
+        kappa_a.shape, alpha_a.shape, fz.shape, np.shape(gam), np.shape(lam), np.shape(lam_k),
+        np.shape(sgn_vx),
     )
     return _full(fx, shape), _full(fy, shape), _full(mz, shape)
 
@@ -463,6 +477,32 @@ def friction_scale(p: TyreParams, mu_road: ArrayLike) -> FloatArray:
     dfz_nominal = 1.0 / p.lfzo - 1.0
     mu_y_unit = _mu_y(p, dfz_nominal, 0.0, p.lmuy)  # mu_y at Fz0 with lambda_mu = 1
     return np.asarray(mu / mu_y_unit, dtype=np.float64)
+
+
+def slip_stiffness_scale(
+    mu_road: ArrayLike, reference_mu: float = 0.9, exponent: float = 0.5
+) -> FloatArray:
+    """Road scaling ``lambda_k`` of the tyre's slip stiffnesses: ``min(1, mu / mu_ref) ** exponent``.
+
+    The friction factors LMUX / LMUY lower only the peak of the force curve; in
+    the Magic Formula the slope at zero slip (K_x, K_y) stays that of the dry
+    road. Measurements show that the initial slope falls on slippery roads as
+    well - the basis of slip-based friction estimation (Gustafsson, "Slip-based
+    tire-road friction estimation", Automatica 33(6), 1997, ref. [12] of the
+    thesis; Pacejka 2012 sec. 4.3.2 provides LKX / LKY for such scaling). With
+    the default exponent 0.5 the stiffness on wet (mu 0.5) is 75 % and on ice
+    (mu 0.1) 33 % of dry asphalt's (mu_ref 0.9); roads at or above ``mu_ref``
+    keep the tyre file's stiffness. ``exponent = 0`` turns the effect off.
+
+    Example
+    -------
+    >>> [round(float(x), 3) for x in slip_stiffness_scale([0.1, 0.5, 0.9, 1.2])]
+    [0.333, 0.745, 1.0, 1.0]
+    """
+    mu = np.maximum(_as_float(mu_road), 0.0)
+    if reference_mu <= 0 or exponent < 0:
+        raise ValueError(f"need reference_mu > 0 and exponent >= 0, got {reference_mu}, {exponent}")
+    return np.minimum(mu / reference_mu, 1.0) ** exponent
 
 
 def cornering_stiffness(p: TyreParams, Fz: ArrayLike, gamma: ArrayLike = 0.0) -> FloatArray:

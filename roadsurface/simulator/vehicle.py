@@ -91,6 +91,8 @@ class Wheels:
     low_speed_threshold_m_s: float  # the damping fades out above this speed
     min_slip_speed_m_s: float  # slip denominators never fall below this speed
     road_friction_isotropic: bool  # road mu = peak friction in x and in y (see dynamics.road_tyre)
+    stiffness_reference_mu: float  # road mu at which the tyre file's slip stiffnesses hold (dry asphalt)
+    stiffness_friction_exponent: float  # slip stiffness ~ (mu / reference) ** exponent below it (tyre.slip_stiffness_scale)
 
 
 @dataclass(frozen=True)
@@ -243,7 +245,7 @@ _MAY_BE_ZERO = {
     "mechanical_trail_m", "scrub_radius_m", "column_damping_Nms_per_rad", "column_friction_Nm",
     "low_speed_damping_long_Ns_per_m", "low_speed_damping_lat_Ns_per_m", "speed_ki_per_m",
     "roll_damping_front_Nms_per_rad", "roll_damping_rear_Nms_per_rad", "feedforward_preview_s",
-    "rear_proportioning_knee_MPa", "max_brake_from_speed_control",
+    "rear_proportioning_knee_MPa", "max_brake_from_speed_control", "stiffness_friction_exponent",
 }
 # Fields that may be negative as well (none at present; kept explicit).
 _FRACTIONS = {"ackermann_fraction", "assist_fraction", "driveline_efficiency",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from simulator_lab import KMH, Lab
 
@@ -40,14 +42,24 @@ def test_max_steady_lateral_acceleration_follows_mu(dry_lab: Lab) -> None:
         assert 0.8 * mu * G <= ay <= 1.05 * mu * G, (mu, ay / (mu * G))
 
 
+def _tyre_braking(run: Any) -> Any:
+    """Deceleration the tyres' braking forces give the car (m/s^2), without drag and rolling resistance."""
+    fx = sum(run[f"Fx_{w}"] for w in ("L1", "R1", "L2", "R2"))
+    return -fx / default_vehicle().body.mass_kg
+
+
 def test_peak_braking_deceleration_bounded_by_mu(dry_lab: Lab, no_abs_lab: Lab) -> None:
-    """Peak straight-line deceleration <= 1.05 mu g; >= 0.8 mu g with ABS on."""
+    """Peak straight-line braking deceleration <= 1.05 mu g; >= 0.8 mu g with ABS on.
+
+    The upper bound is on what the road's friction gives (the tyres' braking
+    forces); aerodynamic drag and rolling resistance come on top and are about
+    0.2 mu g on ice at 90 km/h. The lower bound is on the measured ``Ax_SM``.
+    """
     for mu in (0.1, 0.5, 0.9):
-        abs_on = -dry_lab[f"brake_abs_{mu}"]["Ax_SM"]
-        abs_off = -no_abs_lab[f"brake_noabs_{mu}"]["Ax_SM"]
-        assert abs_on.max() <= 1.05 * mu * G, (mu, abs_on.max() / (mu * G))
-        assert abs_off.max() <= 1.05 * mu * G, (mu, abs_off.max() / (mu * G))
-        assert abs_on.max() >= 0.8 * mu * G, (mu, abs_on.max() / (mu * G))
+        abs_on, abs_off = dry_lab[f"brake_abs_{mu}"], no_abs_lab[f"brake_noabs_{mu}"]
+        assert _tyre_braking(abs_on).max() <= 1.05 * mu * G, (mu, _tyre_braking(abs_on).max() / (mu * G))
+        assert _tyre_braking(abs_off).max() <= 1.05 * mu * G, (mu, _tyre_braking(abs_off).max() / (mu * G))
+        assert (-abs_on["Ax_SM"]).max() >= 0.8 * mu * G, (mu, (-abs_on["Ax_SM"]).max() / (mu * G))
 
 
 def test_abs_keeps_wheels_rolling_and_locking_without_it(dry_lab: Lab, no_abs_lab: Lab) -> None:

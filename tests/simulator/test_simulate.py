@@ -75,7 +75,10 @@ def test_channels_differ_with_the_surface(subset: list) -> None:
     ice = runs["ice_sine_sweep_steer_100.0"].data
     dry = runs["dry_sine_sweep_steer_100.0"].data
     assert ice["Ay_SM"].abs().max() < 0.5 * dry["Ay_SM"].abs().max()
-    assert ice["alpha_L1"].abs().max() > dry["alpha_L1"].abs().max()
+    # grip per unit slip angle (peak |Ay| over peak |alpha|) is far lower on ice
+    ice_grip = ice["Ay_SM"].abs().max() / ice["alpha_L1"].abs().max()
+    dry_grip = dry["Ay_SM"].abs().max() / dry["alpha_L1"].abs().max()
+    assert ice_grip < 0.3 * dry_grip
     assert ice["My_SW"].abs().max() < dry["My_SW"].abs().max()
 
 

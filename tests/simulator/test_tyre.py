@@ -482,3 +482,25 @@ def test_tir_scaling_factors_default_to_one(tmp_path: Path) -> None:
     # and a scaling factor that is given is applied: LMUY halves the lateral peak
     q_half = read_tir(_edited(tmp_path, {"LMUY": "0.5"}, "half.tir"))
     assert float(peak_friction(q_half, 4000.0)[1]) == pytest.approx(0.5 * q.pdy1)
+
+
+def test_road_stiffness_scale_lowers_the_slope_but_not_the_peak() -> None:
+    """lambda_k scales K_x and K_y exactly and leaves the peak friction alone."""
+    from roadsurface.simulator.tyre import slip_stiffness_scale
+
+    p = default_tyre()
+    fz = p.fnomin
+    lam_k = float(slip_stiffness_scale(0.5))
+    assert lam_k == pytest.approx((0.5 / 0.9) ** 0.5)
+    assert float(slip_stiffness_scale(1.2)) == 1.0 and float(slip_stiffness_scale(0.3, exponent=0.0)) == 1.0
+    h = 1e-6
+    _, fy, _ = tyre_forces(p, 0.0, h, fz, lambda_k=lam_k)
+    fx, _, _ = tyre_forces(p, h, 0.0, fz, lambda_k=lam_k)
+    assert float(fy) / h == pytest.approx(lam_k * float(cornering_stiffness(p, fz)), rel=1e-4)
+    assert float(fx) / h == pytest.approx(lam_k * float(longitudinal_stiffness(p, fz)), rel=1e-4)
+    alphas = np.linspace(0.0, 0.6, 3001)
+    peak_scaled = np.abs(tyre_forces(p, 0.0, alphas, fz, lambda_k=lam_k)[1]).max()
+    peak_file = np.abs(tyre_forces(p, 0.0, alphas, fz)[1]).max()
+    assert peak_scaled == pytest.approx(peak_file, rel=2e-3)
+    with pytest.raises(ValueError):
+        slip_stiffness_scale(0.5, reference_mu=0.0)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import contextlib
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -82,6 +82,16 @@ def single_threaded(blas: bool, faiss_omp: bool) -> Iterator[None]:
 def screening_slack(dim: int) -> float:
     """Relative worst-case float32 error ``gamma`` of a screened squared distance."""
     return (dim + 8) * EPS32
+
+
+def screening_bound(qq: F64, dim: int, xx_max: float, factor: float = 2.0) -> F64:
+    """Error bound ``delta`` of float32-screened squared distances of queries with ``|z - c|^2 = qq``.
+
+    ``factor * gamma * (max_i |x_i - c|^2 + |z - c|^2)`` (plus a tiny floor),
+    with ``gamma`` from :func:`screening_slack` for ``dim`` features and
+    ``xx_max`` the largest centred training norm ``max_i |x_i - c|^2``.
+    """
+    return factor * screening_slack(dim) * (xx_max + qq) + 1e-30
 
 
 def centred_float32(rows: npt.NDArray[Any], centre: F64, P: F64 | None = None,
@@ -327,6 +337,32 @@ class NeighborBackend(ABC):
         raise ValueError(f"backend {self.name!r} does not support a radius neighbourhood")
 
     # -- helpers for screening backends -----------------------------------
+    def _exact_within(self, z: F64, cand: I64, threshold: float) -> tuple[F64, I64]:
+        """Of the candidate rows ``cand``, those with exact squared distance to ``z`` below ``threshold``.
+
+        Returns their ``(sqdist, indices)`` sorted by ``(sqdist, index)``.
+        """
+        d = exact_sqdist(self._require().data[cand], z)
+        keep = d < threshold
+        d, cand = d[keep], cand[keep]
+        order = np.lexsort((cand, d))
+        return d[order], cand[order]
+
+    def _exact_radius(self, candidates: Iterable[tuple[F64, I64]], threshold: float) -> Neighbourhoods:
+        """Radius neighbourhoods from ``(query, candidate rows)`` pairs, one per query, in order.
+
+        Every candidate list must hold all rows that can lie within the
+        threshold (a screening superset); the exact test is
+        :meth:`_exact_within`.
+        """
+        dists: list[F64] = []
+        idxs: list[I64] = []
+        for z, cand in candidates:
+            d, i = self._exact_within(z, cand, threshold)
+            dists.append(d)
+            idxs.append(i)
+        return Neighbourhoods.from_lists(dists, idxs)
+
     def _exact_topk(self, q: F64, k: int, cand: I64 | None = None) -> tuple[F64, I64]:
         """Exact top ``k`` of query ``q`` among ``cand`` (all rows if None)."""
         X = self._require().data

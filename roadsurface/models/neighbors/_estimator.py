@@ -27,9 +27,9 @@ count).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import numpy.typing as npt
@@ -227,6 +227,23 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         self._check_fitted()
         return self._meta_col("time")
 
+    def _fit_samples(
+        self, X: npt.ArrayLike, targets_of: Callable[[int], dict[str, np.ndarray]],
+        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
+    ) -> None:
+        """Check the parameters and ``X``, then store ``X`` with ``targets_of(n_samples)``."""
+        self._check_params()
+        X2, shape = as_features(X)
+        self._store_training(X2, shape, targets_of(X2.shape[0]), run_ids, times)
+
+    def _add_samples(
+        self, X: npt.ArrayLike, targets_of: Callable[[int], dict[str, np.ndarray]],
+        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
+    ) -> None:
+        """Check ``X`` and append it with ``targets_of(n_samples)`` (see :meth:`_append`)."""
+        X2, _ = as_features(X, "X (added)")
+        self._append(X, targets_of(X2.shape[0]), run_ids, times)
+
     def _append(
         self, X: npt.ArrayLike, targets: dict[str, np.ndarray],
         run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
@@ -377,3 +394,52 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
 
     def _check_params(self) -> None:
         self._check_common_params()
+
+
+class SingleTargetModel(InstanceModel):
+    """An instance model fitted on samples ``X`` and one label array ``y``.
+
+    Subclasses check and convert the labels in :meth:`_targets_of` (default:
+    finite numbers, stored as target ``"y"``).
+    """
+
+    def _targets_of(self, y: npt.ArrayLike, n: int) -> dict[str, np.ndarray]:
+        """The stored target arrays for labels ``y`` of ``n`` samples."""
+        return {"y": as_vector(y, n, "y")}
+
+    def fit(
+        self, X: npt.ArrayLike, y: npt.ArrayLike,
+        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
+    ) -> Self:
+        """Store the training data and its labels (there is no training phase, Chapter 4).
+
+        Parameters
+        ----------
+        X : array of shape (n, W, C) or (n, d)
+            Training windows or features.
+        y : array of shape (n,)
+            Labels: numerical targets (regressors) or classes (classifiers).
+        run_ids : array of str, optional
+            Run of each sample (for :meth:`explain`).
+        times : array of float, optional
+            Time of each sample in its run, s.
+
+        Returns
+        -------
+        self
+        """
+        self._fit_samples(X, lambda n: self._targets_of(y, n), run_ids, times)
+        return self
+
+    def add(
+        self, X: npt.ArrayLike, y: npt.ArrayLike,
+        run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
+    ) -> Self:
+        """Append labelled training data; it counts at the next query (no refit).
+
+        Returns
+        -------
+        self
+        """
+        self._add_samples(X, lambda n: self._targets_of(y, n), run_ids, times)
+        return self

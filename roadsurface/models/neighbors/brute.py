@@ -21,6 +21,7 @@ stays near ``block_bytes`` (64 MB by default).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -31,8 +32,7 @@ from ._base import (
     NeighborBackend,
     Neighbourhoods,
     centred_float32,
-    exact_sqdist,
-    screening_slack,
+    screening_bound,
 )
 
 
@@ -92,9 +92,7 @@ class BruteBackend(NeighborBackend):
         a *= -2.0
         a += xx[None, :]
         a += qq.astype(np.float32)[:, None]
-        gamma = screening_slack(xs.shape[1])
-        delta = 2.0 * gamma * (self._xx_max + qq) + 1e-30
-        return a, delta
+        return a, screening_bound(qq, xs.shape[1], self._xx_max)
 
     def _blocks(self, nq: int) -> range:
         b = max(1, self.block_bytes // (4 * max(self._n, 1)))
@@ -120,19 +118,13 @@ class BruteBackend(NeighborBackend):
         return out_d, out_i
 
     def _radius_neighbors(self, Q: F64, threshold: float) -> Neighbourhoods:
-        X = self._require().data
-        dists: list[F64] = []
-        idxs: list[I64] = []
+        return self._exact_radius(self._radius_candidates(Q, threshold), threshold)
+
+    def _radius_candidates(self, Q: F64, threshold: float) -> Iterator[tuple[F64, I64]]:
+        """Per query, the rows whose float32 estimate is below ``threshold`` plus its error bound."""
         step = self._blocks(len(Q)).step
         for s in self._blocks(len(Q)):
             Qb = Q[s : s + step]
             a, delta = self._screen(Qb)
             for j, z in enumerate(Qb):
-                cand = np.flatnonzero(a[j] < threshold + delta[j])
-                d = exact_sqdist(X[cand], z)
-                keep = d < threshold
-                d, cand = d[keep], cand[keep]
-                order = np.lexsort((cand, d))
-                dists.append(d[order])
-                idxs.append(cand[order].astype(np.int64))
-        return Neighbourhoods.from_lists(dists, idxs)
+                yield z, np.flatnonzero(a[j] < threshold + delta[j]).astype(np.int64)

@@ -20,8 +20,7 @@ from ._base import (
     NeighborBackend,
     Neighbourhoods,
     centred_float32,
-    exact_sqdist,
-    screening_slack,
+    screening_bound,
 )
 
 
@@ -60,8 +59,7 @@ class FaissBackend(NeighborBackend):
     def _prep(self, Q: F64) -> tuple[np.ndarray, F64]:
         qs = centred_float32(Q, self._centre)
         qq = np.einsum("ij,ij->i", qs, qs, dtype=np.float64)
-        delta = 2.0 * screening_slack(qs.shape[1]) * (self._xx_max + qq) + 1e-30
-        return qs, delta
+        return qs, screening_bound(qq, qs.shape[1], self._xx_max)
 
     def _kneighbors(self, Q: F64, k: int) -> tuple[F64, I64]:
         n = self._require().n
@@ -72,17 +70,7 @@ class FaissBackend(NeighborBackend):
         return self._refine_certified(Q, k, cand.astype(np.int64), lower)
 
     def _radius_neighbors(self, Q: F64, threshold: float) -> Neighbourhoods:
-        X = self._require().data
         qs, delta = self._prep(Q)
         lims, _, labels = self._index.range_search(qs, float(threshold + delta.max()))
-        dists: list[F64] = []
-        idxs: list[I64] = []
-        for j, z in enumerate(Q):
-            cand = labels[lims[j] : lims[j + 1]].astype(np.int64)
-            d = exact_sqdist(X[cand], z)
-            keep = d < threshold
-            d, cand = d[keep], cand[keep]
-            order = np.lexsort((cand, d))
-            dists.append(d[order])
-            idxs.append(cand[order])
-        return Neighbourhoods.from_lists(dists, idxs)
+        cands = (labels[lims[j] : lims[j + 1]].astype(np.int64) for j in range(len(Q)))
+        return self._exact_radius(zip(Q, cands, strict=True), threshold)

@@ -44,7 +44,7 @@ from ._base import (
     centred_float32,
     exact_sqdist,
     rowwise_sqnorm,
-    screening_slack,
+    screening_bound,
     sort_pairs,
 )
 
@@ -152,8 +152,7 @@ class ProjectedBackend(NeighborBackend):
         qs = self._project(Q)
         qq = np.einsum("ij,ij->i", qs, qs, dtype=np.float64)
         # float32 projection + FAISS arithmetic; 4x the dot-product bound for the casts
-        slack = 4.0 * screening_slack(qs.shape[1]) * (self._pp_max + qq) + 1e-30
-        return qs, slack
+        return qs, screening_bound(qq, qs.shape[1], self._pp_max, factor=4.0)
 
     def _search(self, qs: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
         """The ``m`` smallest projected squared distances and their rows."""
@@ -202,12 +201,5 @@ class ProjectedBackend(NeighborBackend):
     def _radius_neighbors(self, Q: F64, threshold: float) -> Neighbourhoods:
         qs, slack = self._prep(Q)
         lims, _, labels = self._index.range_search(qs, float(threshold + slack.max()) * (1 + 1e-6))
-        dists: list[F64] = []
-        idxs: list[I64] = []
-        for j, z in enumerate(Q):
-            cand = labels[lims[j] : lims[j + 1]].astype(np.int64)
-            d, c = self._exact_among(z, cand, None)
-            keep = d < threshold
-            dists.append(d[keep])
-            idxs.append(c[keep])
-        return Neighbourhoods.from_lists(dists, idxs)
+        cands = (labels[lims[j] : lims[j + 1]].astype(np.int64) for j in range(len(Q)))
+        return self._exact_radius(zip(Q, cands, strict=True), threshold)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ._base import F64, I64, NeighborBackend, Neighbourhoods, exact_sqdist
+from ._base import F64, I64, NeighborBackend, Neighbourhoods
 
 _REL = 1e-9
 
@@ -71,17 +71,8 @@ class SklearnBackend(NeighborBackend):
 
     def _radius_neighbors(self, Q: F64, threshold: float) -> Neighbourhoods:
         nn = self._ensure()
-        X = self._require().data
         r = np.sqrt(threshold) * (1.0 + _REL)
         _, cands = nn.radius_neighbors(Q, radius=r)
-        dists: list[F64] = []
-        idxs: list[I64] = []
-        for z, cand in zip(Q, cands, strict=True):
-            cand = np.asarray(cand, dtype=np.int64)
-            d = exact_sqdist(X[cand], z)
-            keep = d < threshold
-            d, cand = d[keep], cand[keep]
-            order = np.lexsort((cand, d))
-            dists.append(d[order])
-            idxs.append(cand[order])
-        return Neighbourhoods.from_lists(dists, idxs)
+        return self._exact_radius(
+            zip(Q, (np.asarray(c, dtype=np.int64) for c in cands), strict=True), threshold
+        )
