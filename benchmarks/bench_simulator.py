@@ -125,8 +125,13 @@ def physics() -> None:
         ay = np.convolve(np.abs(lab[f"limit_{mu}"]["Ay_SM"]), np.ones(10) / 10, mode="valid").max()
         on = -lab[f"brake_abs_{mu}"]["Ax_SM"]
         off = -noabs[f"b{mu}"]["Ax_SM"]
-        print(f"  mu {mu}: max steady ay {ay / (mu * G):.3f} mu g; peak braking decel ABS on "
-              f"{on.max() / (mu * G):.3f}, ABS off {off.max() / (mu * G):.3f} mu g")
+        def tyre_decel(run: dict) -> float:  # tyres' braking force / mass, without drag and rolling resistance
+            return float((-sum(run[f"Fx_{w}"] for w in ("L1", "R1", "L2", "R2"))).max() / v.body.mass_kg)
+
+        on_t, off_t = tyre_decel(lab[f"brake_abs_{mu}"]), tyre_decel(noabs[f"b{mu}"])
+        print(f"  mu {mu}: max steady ay {ay / (mu * G):.3f} mu g; peak braking decel (Ax_SM, with drag and "
+              f"rolling resistance) ABS on {on.max() / (mu * G):.3f}, ABS off {off.max() / (mu * G):.3f} mu g; "
+              f"from the tyres alone ABS on {on_t / (mu * G):.3f}, ABS off {off_t / (mu * G):.3f} mu g")
     r = lab["free_rolling"]
     errs = [abs(tail(r[f"AVy_{w}"]) * float(effective_rolling_radius(t, tail(r[f"Fz_{w}"]))) / tail(r["Vx_SM"]) - 1)
             for w in ("L1", "R1", "L2", "R2")]
