@@ -39,6 +39,7 @@ import contextlib
 import hashlib
 import math
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -389,7 +390,7 @@ def _file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-class _LSTMBase(BaseEstimator):
+class _LSTMBase(BaseEstimator, ABC):
     """Shared training loop, inference and persistence of the LSTM estimators."""
 
     _n_outputs_default = 1
@@ -432,17 +433,21 @@ class _LSTMBase(BaseEstimator):
         self.verbose = verbose
 
     # ---- subclass hooks
+    @abstractmethod
     def _prepare_targets(self, y: Any, n: int, fitting: bool) -> torch.Tensor:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _loss(self, out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _metrics(self, out: torch.Tensor, target: torch.Tensor) -> dict[str, float]:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _is_better(self, new: dict[str, float], best: dict[str, float] | None) -> bool:
-        raise NotImplementedError
+        ...
 
     def _extra_doc(self) -> dict[str, Any]:
         return {}
@@ -677,8 +682,9 @@ class _LSTMBase(BaseEstimator):
         self.stopped_early_ = stopped_early
         self.training_ = asdict(train)
 
+    @abstractmethod
     def _history_keys(self) -> list[str]:
-        raise NotImplementedError
+        ...
 
     # ---- inference
     def _forward(self, X: Any) -> np.ndarray:
