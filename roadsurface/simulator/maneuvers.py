@@ -388,20 +388,21 @@ def _straight(v: float | None, mu: float, duration: float | None, dt: float, o: 
     return plan
 
 
-def _increasing_speed(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
-    d = duration if duration is not None else 20.0
-    plan = _base("increasing_speed", d, 0.0, dt, None, o)
-    t = _grid(d, dt)
+def _pedal_program(maneuver: str, duration: float, dt: float, o: dict[str, Any]) -> tuple[ManeuverPlan, FloatArray]:
+    """A plan from rest, no steering, whose pedals follow a program; and its time grid."""
+    plan = _base(maneuver, duration, 0.0, dt, None, o)
     plan.pedal_open_loop[:] = True
+    return plan, _grid(duration, dt)
+
+
+def _increasing_speed(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
+    plan, t = _pedal_program("increasing_speed", duration if duration is not None else 20.0, dt, o)
     plan.throttle = np.clip((t - o["start_s"]) / o["ramp_s"], 0.0, 1.0)
     return plan
 
 
 def _accelerate_and_brake(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
-    d = duration if duration is not None else 30.0
-    plan = _base("accelerate_and_brake", d, 0.0, dt, None, o)
-    t = _grid(d, dt)
-    plan.pedal_open_loop[:] = True
+    plan, t = _pedal_program("accelerate_and_brake", duration if duration is not None else 30.0, dt, o)
     t0, tr, tb = o["start_s"], o["throttle_ramp_s"], o["brake_start_s"]
     thr = np.clip((t - t0) / tr, 0.0, 1.0) * o["max_throttle"]
     plan.throttle = np.where(t < tb, thr, 0.0)
