@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import NoReturn, TypeVar
+from typing import NoReturn
 
 import typer
 from rich.console import Console
@@ -15,8 +15,6 @@ err_console = Console(stderr=True)
 EXIT_INVALID = 1
 EXIT_USAGE = 2
 EXIT_FAILED = 3
-
-T = TypeVar("T")
 
 
 def fail(message: str, code: int = EXIT_USAGE) -> NoReturn:
@@ -34,9 +32,3 @@ def user_errors(code: int = EXIT_USAGE) -> Iterator[None]:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
         fail(str(msg), code)
 
-
-def call_or_fail(fn: Callable[[], T], code: int = EXIT_USAGE) -> T:
-    """Run ``fn`` inside :func:`user_errors`."""
-    with user_errors(code):
-        return fn()
-    raise AssertionError("unreachable")

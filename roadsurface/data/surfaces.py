@@ -101,7 +101,3 @@ class MuToSurface:
         """JSON-ready form."""
         return {"ice_wet": self.ice_wet, "wet_dry": self.wet_dry}
 
-
-def surface_of_mu(mu: npt.ArrayLike, lookup: MuToSurface | None = None) -> npt.NDArray[np.int64]:
-    """Surface labels of ``mu`` with Table 5.8's lookup (or ``lookup``)."""
-    return (lookup or MuToSurface())(mu)
