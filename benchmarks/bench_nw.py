@@ -10,9 +10,10 @@ runs.
 Measured in one process, so ratios are meaningful on a busy machine:
 
 * ours: ``NadarayaWatsonClassifier(bandwidth=0.505, n_neighbors=10)`` with each
-  backend (``pca`` is what ``backend="auto"`` picks at this size) - single-query latency (one ``predict_mu`` call per query; median
-  and 10th percentile over the queries) and batched cost per query (one call
-  on all queries);
+  backend (``ivf`` is what ``backend="auto"`` picks at this size) -
+  single-query latency (one ``predict_mu`` call per query; median and 10th
+  percentile over the queries) and batched cost per query (one call on all
+  queries);
 * the literal max-heap reference (Algorithm 4, what the thesis ran) on a few
   queries;
 * scikit-learn ``KNeighborsRegressor(n_neighbors=10)`` (plain K-NN mean);
@@ -22,10 +23,15 @@ Measured in one process, so ratios are meaningful on a busy machine:
 * agreement: neighbour sets of every backend against exact ``brute``
   (HNSW: recall@10, same surface, max |mu difference|).
 
+``--runs DIR`` replaces the synthetic set by real windows: the training and
+test runs of a run folder (``split`` metadata, e.g. the cache that
+``roadsurface reproduce`` simulates), z-score normalised as in reproduce.
+
 Usage::
 
-    python benchmarks/bench_nw.py --out bench_out            # 1x and 10x (< 3 min)
-    python benchmarks/bench_nw.py --scales 100 --out ...      # pca only; ~8 GB RAM, ~2 min
+    python benchmarks/bench_nw.py --out bench_out            # 1x and 10x (< 4 min)
+    python benchmarks/bench_nw.py --scales 100 --out ...      # ivf and pca only; ~10 GB RAM
+    python benchmarks/bench_nw.py --scales 1 --runs RUNS_DIR  # simulated thesis runs
 
 Writes ``bench_nw.json`` and ``bench_nw.png`` into ``--out``.
 """
@@ -83,6 +89,16 @@ def dataset(scale: int, seed: int = 0) -> dict[str, np.ndarray]:
     return {"X": X, "y": y, "Q": Q.astype(np.float32)}
 
 
+def run_dataset(folder: Path) -> dict[str, np.ndarray]:
+    """Training and test windows of a run folder (z-score, as ``roadsurface reproduce``)."""
+    from roadsurface.data.runs import read_runs
+    from roadsurface.data.windows import protocol_datasets
+
+    data = protocol_datasets(read_runs(folder), method="zscore")
+    return {"X": data.train.X.astype(np.float32), "y": data.train.surface,
+            "Q": data.test.X.astype(np.float32)}
+
+
 def single_latency(fn: Any, queries: np.ndarray) -> dict[str, float]:
     fn(queries[:1])  # warm up
     ts = []
@@ -110,7 +126,7 @@ def fmt(s: float) -> str:
 
 def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None:
     t0 = time.perf_counter()
-    data = dataset(scale, args.seed)
+    data = run_dataset(args.runs) if args.runs else dataset(scale, args.seed)
     X, y, Q = data["X"], data["y"], data["Q"]
     log(f"scale {scale}x: {len(X):,} training windows {X.shape[1:]}, {len(Q):,} queries "
         f"(data {time.perf_counter() - t0:.1f} s)")
@@ -119,11 +135,11 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
     q_single = Q[:: max(1, len(Q) // n_single)][:n_single]
     q_batch = Q[:n_batch]
     out: dict[str, Any] = {"n_train": int(len(X)), "backends": {}}
-    backends = ["brute", "pca", "faiss", "hnsw"] + (["sklearn"] if scale == 1 else [])
+    backends = ["brute", "ivf", "pca", "faiss", "hnsw"] + (["sklearn"] if scale == 1 else [])
     if scale > args.hnsw_max_scale:
         backends.remove("hnsw")
     if scale >= 100:
-        backends = ["pca"]  # memory: the other exact indexes would copy the 2 GB of windows
+        backends = ["ivf", "pca"]  # memory: the other exact indexes would copy the 2 GB of windows
     exact_idx = None
     exact_mu = exact_surface = None
     for name in backends:
@@ -138,6 +154,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
         entry["single"] = single_latency(clf.predict_mu, qs_)
         entry["batch"] = batched(clf.predict_mu, qb_, repeats=1 if slow or scale > 1 else 2)
         _, idx = clf.backend_.kneighbors(qb_.reshape(len(qb_), -1).astype(np.float64), K)
+        full = np.array(getattr(clf.backend_, "full_distances_", [np.nan]))  # of this one batch
         mu = clf.predict_mu(qb_)
         surface = MuToSurface()(mu)
         if exact_idx is None:
@@ -153,10 +170,14 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
             entry["options"] = opts or "defaults"
             entry["n_components"] = int(clf.backend_.n_components_)
             extra = f" (approximate, graph on p={entry['n_components']})"
-        if name == "pca":
+        if name in ("pca", "ivf"):
             entry["n_components"] = int(clf.backend_.n_components_)
             entry["fallbacks"] = int(clf.backend_.n_fallbacks)
-            extra = f" p={entry['n_components']}"
+            extra = f" p={entry['n_components']} fallbacks={entry['fallbacks']}"
+        if name == "ivf":
+            entry["n_cells"] = int(clf.backend_.n_cells_)
+            entry["median_full_distances"] = float(np.median(full))
+            extra += f" cells={entry['n_cells']} full distances/query={entry['median_full_distances']:.0f}"
         out["backends"][name] = entry
         log(f"  {name:8s} fit {entry['fit_s']:6.2f} s | single median {fmt(entry['single']['median_s'])}"
             f" (p10 {fmt(entry['single']['p10_s'])}) | batch {fmt(entry['batch']['per_query_s'])}/query"
@@ -224,7 +245,8 @@ def summary(res: dict[str, Any]) -> None:
     s1 = res["scales"]["1"]
     base = s1["baselines"]
     heap = base["heap"]["median_s"]
-    print("\n=== thesis-sized set (36,046 x 150), K = 10: ratios (higher = faster) ===")
+    print(f"\n=== 1x set ({s1['n_train']:,} x 150{', ' + res['runs'] if res.get('runs') else ''}), "
+          "K = 10: ratios (higher = faster) ===")
     print(f"{'method':28s} {'single':>12s} {'batched/q':>12s} {'vs heap':>9s} {'vs thesis':>10s} {'vs sklearn':>10s}")
     sk_single = base["sklearn_knn"]["single"]["median_s"]
     sk_batch = base["sklearn_knn"]["batch"]["per_query_s"]
@@ -276,16 +298,20 @@ def figure(res: dict[str, Any], path: Path) -> None:
     ax1.set_title(f"K = 10 query cost, {s1['n_train']:,} windows x 150")
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3, axis="y")
-    for name in sorted({b for e in res["scales"].values() for b in e["backends"]}):
+    colours = plt.get_cmap("tab10").colors
+    for j, name in enumerate(sorted({b for e in res["scales"].values() for b in e["backends"]})):
         pts = [(e["n_train"], e["backends"][name]) for e in res["scales"].values() if name in e["backends"]]
         n = [p[0] for p in pts]
-        ax2.plot(n, [p[1]["single"]["median_s"] * 1e3 for p in pts], "o-", label=f"{name} single")
-        ax2.plot(n, [p[1]["batch"]["per_query_s"] * 1e3 for p in pts], "s--", label=f"{name} batched")
+        c = colours[j % len(colours)]
+        ax2.plot(n, [p[1]["single"]["median_s"] * 1e3 for p in pts], "o-", color=c, label=f"{name} single")
+        ax2.plot(n, [p[1]["batch"]["per_query_s"] * 1e3 for p in pts], "s--", color=c, label=f"{name} batched")
     ax2.set_xscale("log")
     ax2.set_yscale("log")
     ax2.set_xlabel("training windows")
     ax2.set_ylabel("ms per query")
-    ax2.set_title("growth with the training set (hnsw approximate)")
+    ax2.axhline(0.1, color="m", ls=":", lw=0.8)
+    ax2.set_title("growth with the training set (solid: single, dashed: batched; hnsw approximate)",
+                  fontsize=10)
     ax2.legend(fontsize=7, ncol=2)
     ax2.grid(alpha=0.3, which="both")
     fig.tight_layout()
@@ -303,10 +329,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kernelreg-queries", type=int, default=5)
     p.add_argument("--hnsw-max-scale", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs", type=Path, default=None, help="run folder: benchmark its real windows "
+                   "instead of the synthetic set (scale 1 only)")
     p.add_argument("--out", type=Path, default=Path("bench_out"))
     args = p.parse_args(argv)
     scales = [int(s) for s in args.scales.split(",")]
-    res: dict[str, Any] = {"python": sys.version.split()[0], "sigma": SIGMA, "k": K, "scales": {}}
+    if args.runs and scales != [1]:
+        p.error("--runs needs --scales 1")
+    res: dict[str, Any] = {"python": sys.version.split()[0], "sigma": SIGMA, "k": K, "scales": {},
+                           "runs": str(args.runs) if args.runs else None}
     t0 = time.perf_counter()
     for sc in scales:
         run_scale(sc, args, res)

@@ -138,7 +138,7 @@ def test_bad_k_and_unknown_backend():
 
 def test_auto_rule_and_neighbourhood_container():
     assert choose_backend(1000, 15) == "brute"
-    assert choose_backend(36000, 150) in BACKENDS
+    assert choose_backend(36000, 150) == "ivf"
     nb = Neighbourhoods.from_lists([np.array([1.0, 2.0]), np.array([]), np.array([0.5])],
                                    [np.array([3, 1]), np.array([], dtype=np.int64), np.array([7])])
     assert nb.counts().tolist() == [2, 0, 1]
@@ -171,3 +171,77 @@ def test_pca_projection_bound_is_exact_even_when_the_certificate_fails(options):
     got_r = b.radius_neighbors(Q, thr)
     np.testing.assert_array_equal(got_r.indices, ref_r.indices)
     np.testing.assert_array_equal(got_r.indptr, ref_r.indptr)
+
+
+def _decaying(n: int, nq: int, d: int = 40, seed: int = 7):
+    """Rows with a decaying spectrum and some structure (random-walk runs)."""
+    rng = np.random.default_rng(seed)
+    scales = 0.8 ** np.arange(d)
+    X = np.cumsum(rng.normal(size=(n, d)) * scales * 0.2, axis=0) + rng.normal(size=d)
+    Q = X[rng.integers(0, n, nq)] + rng.normal(size=(nq, d)) * scales * 0.3
+    return X, Q
+
+
+def test_ivf_is_exact_and_prunes_most_points():
+    X, Q = _decaying(6000, 40)
+    ref_d, ref_i = make_backend("brute", *X.shape).build(TrainingStore(X)).kneighbors(Q, 10)
+    b = make_backend("ivf", *X.shape).build(TrainingStore(X))
+    assert b.n_cells_ == 150  # min(6000 // 40, 5 sqrt(6000) = 387)
+    d, i = b.kneighbors(Q, 10)
+    np.testing.assert_array_equal(i, ref_i)
+    np.testing.assert_array_equal(d, ref_d)
+    # the lower bounds leave only a small share of the points for a full distance
+    assert b.full_distances_.shape == (len(Q),)
+    assert np.median(b.full_distances_) < 0.05 * len(X)
+    assert b.full_distances_.min() >= 10
+    for j in (0, 17):  # single queries: the same answers
+        dj, ij = b.kneighbors(Q[j : j + 1], 10)
+        np.testing.assert_array_equal(ij[0], ref_i[j])
+
+
+@pytest.mark.parametrize("options", [dict(n_cells=1), dict(n_cells=97, n_first=1, extra=1),
+                                     dict(n_components=2), dict(variance=0.5, n_cells=300)])
+def test_ivf_options_never_change_the_answer(options):
+    X, Q = _decaying(3000, 25, seed=8)
+    ref_d, ref_i = HeapBackend().build(TrainingStore(X)).kneighbors(Q, 7)
+    b = make_backend("ivf", *X.shape, **options).build(TrainingStore(X))
+    d, i = b.kneighbors(Q, 7)
+    np.testing.assert_array_equal(i, ref_i)
+    np.testing.assert_array_equal(d, ref_d)
+
+
+def test_ivf_added_points_tail_then_regrouped():
+    X, Q = _decaying(4000, 30, seed=9)
+    store = TrainingStore(X[:2500])
+    b = make_backend("ivf", 2500, X.shape[1]).build(store)
+    cells = b.n_cells_
+    for start, stop in ((2500, 2600), (2600, 4000)):  # a tail, then past the regrouping size
+        a, z = store.append(X[start:stop])
+        b.on_add(a, z)
+        ref_d, ref_i = make_backend("brute", *store.data.shape).build(TrainingStore(store.data)).kneighbors(Q, 5)
+        d, i = b.kneighbors(Q, 5)
+        np.testing.assert_array_equal(i, ref_i)
+        np.testing.assert_array_equal(d, ref_d)
+    assert b._n_clustered == 4000 and b.n_cells_ == cells  # regrouped, same centres
+    assert np.isin(np.arange(2500, 4000), ref_i).any()
+
+
+def test_ivf_exact_ties_fall_back_to_the_exact_scan():
+    rng = np.random.default_rng(10)
+    X = rng.normal(size=(2000, 12))
+    X[100:160] = X[100]  # 60 identical rows: the 10 nearest of a query there are all ties
+    Q = np.vstack([X[100] + 1e-3, rng.normal(size=(3, 12))])
+    ref_d, ref_i = HeapBackend().build(TrainingStore(X)).kneighbors(Q, 10)
+    b = make_backend("ivf", *X.shape).build(TrainingStore(X))
+    d, i = b.kneighbors(Q, 10)
+    assert i[0].tolist() == list(range(100, 110))  # the earlier training points win the ties
+    np.testing.assert_array_equal(i, ref_i)
+    np.testing.assert_array_equal(d, ref_d)
+    assert b.n_fallbacks == 1
+
+
+def test_ivf_bad_options():
+    with pytest.raises(ValueError, match="n_cells must be >= 1"):
+        make_backend("ivf", 100, 3, n_cells=0)
+    with pytest.raises(ValueError, match="n_first, extra and kmeans_iter must be >= 1"):
+        make_backend("ivf", 100, 3, extra=0)

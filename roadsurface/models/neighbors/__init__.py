@@ -7,6 +7,7 @@ heap       yes    literal Algorithms 3/4 (Python loop, max-heap): the reference
 brute      yes    blocked float32 BLAS screening + certified float64 refinement
 faiss      yes    FAISS flat L2 scan + the same certified refinement
 pca        yes    FAISS scan of a PCA projection (a lower bound) + certified refinement
+ivf        yes    k-means cells of the PCA projection, pruned by lower bounds (numba kernel)
 sklearn    yes    scikit-learn ball tree / k-d tree + certified refinement
 hnsw       no     hnswlib graph; exact distances of the returned candidates
 =========  =====  =====================================================
@@ -34,13 +35,14 @@ from .brute import BruteBackend
 from .faiss_backend import FaissBackend
 from .heap import HeapBackend
 from .hnsw_backend import HNSWBackend
+from .ivf import IVFBackend
 from .projected import ProjectedBackend
 from .tree import SklearnBackend
 
 BACKENDS: dict[str, type[NeighborBackend]] = {
     b.name: b
     for b in (
-        HeapBackend, BruteBackend, FaissBackend, ProjectedBackend, SklearnBackend,
+        HeapBackend, BruteBackend, FaissBackend, ProjectedBackend, IVFBackend, SklearnBackend,
         HNSWBackend,
     )
 }
@@ -52,15 +54,16 @@ def choose_backend(n_train: int, dim: int, n_queries: int | None = None) -> str:
 
     Rule from ``benchmarks/bench_nw.py`` (docs/nw.md has the numbers): below
     ``n_train * dim = 200_000`` stored values the NumPy brute force has the
-    least overhead; above it the PCA-projected FAISS scan (``"pca"``) was the
-    fastest exact backend for single queries (2-3x faster than brute and
-    faiss) and as fast as the best of them for batches, on the thesis-sized
-    set (36,000 x 150) and at 10x. All exact backends return the same
-    neighbours, so the choice changes speed only, never results.
+    least overhead (and needs no compiled kernel); above it the pruned k-means
+    cell search (``"ivf"``) was the fastest exact backend, single and
+    batched: on 1,000 to 36,000 windows of 150 values it took 0.018-0.052 ms
+    per batched query against 0.046-0.17 ms for ``"pca"``, the runner-up. All
+    exact backends return the same neighbours, so the choice changes speed
+    only, never results.
     """
     if n_train * dim < 200_000:
         return "brute"
-    return "pca"
+    return "ivf"
 
 
 def make_backend(name: str, n_train: int, dim: int, **options: Any) -> NeighborBackend:
@@ -73,7 +76,7 @@ def make_backend(name: str, n_train: int, dim: int, **options: Any) -> NeighborB
 
 
 __all__ = [
-    "BACKENDS", "BACKEND_NAMES", "BruteBackend", "FaissBackend", "HNSWBackend", "HeapBackend",
+    "BACKENDS", "BACKEND_NAMES", "BruteBackend", "FaissBackend", "HNSWBackend", "HeapBackend", "IVFBackend",
     "NeighborBackend", "Neighbourhoods", "ProjectedBackend", "SklearnBackend", "TrainingStore", "choose_backend",
     "exact_sqdist", "make_backend", "screening_slack", "sort_pairs",
 ]

@@ -1,0 +1,233 @@
+"""Exact search over k-means cells of the PCA projection, pruned by lower bounds.
+
+An inverted file (FAISS's name for it: the training points grouped by their
+nearest k-means centre) over the PCA projection of :mod:`.projected`, searched
+by a compiled kernel (:mod:`._ivf_kernels`, numba) that is *exact*: it skips a
+cell or a point only when a lower bound proves it cannot be among the nearest.
+
+Build
+    ``P`` = the principal directions keeping ``variance`` of the training
+    variance (:func:`.projected.pca_basis`, ordered by decreasing variance);
+    k-means (FAISS) with ``n_cells`` centres on the projections; every point
+    stored with its cell, grouped cell by cell, and its distance to its centre.
+
+Query (per query, in parallel over a batch)
+    Visit the ``n_first`` nearest cells first, then the others, keeping a
+    max-heap of the ``m = k + extra`` best full float64 squared distances.
+    A cell, a point, or a point after each block of principal directions is
+    skipped when its lower bound (triangle inequality to the centre, or the
+    partial projected distance) minus the float32 error allowance exceeds the
+    heap's maximum. Road windows have most of their variance in the first few
+    directions, so on the thesis-sized set only a few dozen points per query
+    get a full distance (``benchmarks/bench_nw.py``).
+
+Exactness
+    The ``m`` candidates get their distances recomputed by
+    :func:`._base.exact_sqdist` (the same arithmetic as every backend and the
+    heap reference) and sorted by ``(sqdist, index)``. The kernel's distances
+    differ from those by rounding only (relative ``4 d eps``); when the m-th
+    candidate is farther than the k-th by more than that, no point outside the
+    candidates can be among the k nearest and the answer is certified.
+    Otherwise (exact ties at the k-th distance) the query is rescanned exactly.
+
+Points given to :meth:`add` are assigned to their nearest centre and searched
+as a tail (no cell bound, only the point bounds) until the tail grows past a
+quarter of the grouped points; then the grouping is rebuilt with the same
+centres. Radius neighbourhoods use the FAISS range search of
+:class:`.projected.ProjectedBackend`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._base import (
+    F64,
+    I64,
+    TrainingStore,
+    rowwise_sqnorm,
+    screening_bound,
+    sort_pairs,
+)
+from .projected import ProjectedBackend
+
+EPS64 = float(np.finfo(np.float64).eps)
+
+
+def default_cells(n: int) -> int:
+    """Number of k-means cells for ``n`` points: ``5 sqrt(n)``, at most ``n / 40`` and 4096.
+
+    Measured on the thesis-sized set (36,046 windows, ``benchmarks/bench_nw.py``):
+    700, 1024 and 1400 cells gave 0.051, 0.046 and 0.046 ms per batched query.
+    The cap keeps k-means under about 10 s at 100x that size.
+    """
+    return int(max(1, min(n // 40, 4096, round(5.0 * np.sqrt(n)))))
+
+
+class IVFBackend(ProjectedBackend):
+    """Exact K nearest by pruned search of k-means cells of the PCA projection.
+
+    Parameters
+    ----------
+    n_cells : int or None
+        Number of k-means cells; None: :func:`default_cells`.
+    n_first : int
+        Nearest cells visited first.
+    extra : int
+        Candidates kept beyond ``k`` for the exactness certificate.
+    kmeans_iter : int
+        k-means iterations.
+    n_components, variance, fit_rows, seed
+        The projection, as in :class:`.projected.ProjectedBackend` (here the
+        projection is always used: even at full size it orders the directions
+        by variance, which is what the partial-distance test needs).
+
+    Attributes
+    ----------
+    n_cells_ : int
+        Cells of the k-means grouping.
+    full_distances_ : ndarray of int64
+        For each query of the last :meth:`kneighbors` call, how many training
+        points survived the lower bounds and needed their full distance.
+    n_fallbacks : int
+        Queries rescanned exactly because the certificate failed (ties).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from roadsurface.models.neighbors import TrainingStore, make_backend
+    >>> X = np.random.default_rng(0).normal(size=(2000, 20))
+    >>> b = make_backend("ivf", *X.shape).build(TrainingStore(X))
+    >>> d, i = b.kneighbors(X[:3] + 0.01, 5)
+    >>> i[:, 0].tolist()
+    [0, 1, 2]
+    """
+
+    name = "ivf"
+    exact = True
+    # The kernel brings its own threads; BLAS only projects the queries. Not
+    # entering the single-thread limits saves ~0.1 ms per single query.
+    uses_blas = False
+    uses_faiss = False
+    blas_single_always = False
+
+    def __init__(
+        self, n_cells: int | None = None, n_first: int = 8, extra: int = 2, kmeans_iter: int = 10,
+        n_components: int | None = None, variance: float = 0.995, fit_rows: int = 50_000,
+        seed: int = 0, **options: Any,
+    ) -> None:
+        super().__init__(n_components=n_components, variance=variance, max_fraction=1.0,
+                         fit_rows=fit_rows, seed=seed, n_cells=n_cells, n_first=n_first,
+                         extra=extra, kmeans_iter=kmeans_iter, **options)
+        self.n_cells = n_cells
+        self.n_first = int(n_first)
+        self.extra = int(extra)
+        self.kmeans_iter = int(kmeans_iter)
+        if self.n_first < 1 or self.extra < 1 or self.kmeans_iter < 1:
+            raise ValueError(f"ivf: n_first, extra and kmeans_iter must be >= 1, got "
+                             f"{n_first}, {extra}, {kmeans_iter}")
+        if n_cells is not None and int(n_cells) < 1:
+            raise ValueError(f"ivf: n_cells must be >= 1 or None, got {n_cells}")
+
+    # -- build -------------------------------------------------------------
+    def _build(self) -> None:
+        import faiss
+
+        super()._build()
+        assert self._proj is not None
+        proj = self._proj.data
+        n, p = proj.shape
+        cells = default_cells(n) if self.n_cells is None else min(int(self.n_cells), max(1, n))
+        if cells > 1:
+            km = faiss.Kmeans(p, cells, niter=self.kmeans_iter, seed=self.seed,
+                              max_points_per_centroid=64, verbose=False)
+            km.train(np.ascontiguousarray(proj))
+            centres = np.ascontiguousarray(km.centroids, dtype=np.float32)
+        else:
+            centres = proj.mean(axis=0, dtype=np.float64).astype(np.float32)[None, :]
+        self._centres = centres
+        self._assigner = faiss.IndexFlatL2(p)
+        self._assigner.add(centres)
+        self.n_cells_ = int(len(centres))
+        self._cell_of_row = self._assign(proj)
+        self._layout()
+
+    def _assign(self, proj: np.ndarray) -> I64:
+        if len(self._centres) == 1:
+            return np.zeros(len(proj), dtype=np.int64)
+        _, cell = self._assigner.search(np.ascontiguousarray(proj), 1)
+        return cell[:, 0].astype(np.int64)
+
+    def _layout(self) -> None:
+        """Group every point by cell (no tail)."""
+        from ._ivf_kernels import centre_distances
+
+        assert self._proj is not None
+        proj = self._proj.data
+        rows = np.argsort(self._cell_of_row, kind="stable").astype(np.int64)
+        cell_of = self._cell_of_row[rows]
+        self._xp = TrainingStore(proj[rows])
+        self._rows = rows
+        self._cell_of = cell_of
+        self._point_dist = centre_distances(self._xp.data, self._centres, cell_of)
+        self._offsets = np.searchsorted(cell_of, np.arange(self.n_cells_ + 1)).astype(np.int64)
+        radius = np.zeros(self.n_cells_)
+        np.maximum.at(radius, cell_of, self._point_dist)
+        self._radius = radius
+        self._n_clustered = len(rows)
+
+    def _on_add(self, start: int, stop: int) -> None:
+        from ._ivf_kernels import centre_distances
+
+        super()._on_add(start, stop)  # projection, FAISS range-search index
+        assert self._proj is not None
+        pr = self._proj.data[start:stop]
+        cell = self._assign(pr)
+        self._cell_of_row = np.concatenate([self._cell_of_row, cell])
+        if self._xp.n + len(pr) - self._n_clustered > max(1024, self._n_clustered // 4):
+            self._layout()
+            return
+        self._xp.append(pr)
+        self._rows = np.concatenate([self._rows, np.arange(start, stop, dtype=np.int64)])
+        self._cell_of = np.concatenate([self._cell_of, cell])
+        self._point_dist = np.concatenate([self._point_dist, centre_distances(pr, self._centres, cell)])
+
+    # -- queries -----------------------------------------------------------
+    def _prep(self, Q: F64) -> tuple[np.ndarray, F64]:
+        from ._ivf_kernels import project_queries
+
+        assert self._P is not None  # max_fraction=1: always a projection
+        qs, qq = project_queries(Q, self._centre, self._P)
+        return qs, screening_bound(qq, qs.shape[1], self._pp_max, factor=4.0)
+
+    def _kneighbors(self, Q: F64, k: int) -> tuple[F64, I64]:
+        from ._ivf_kernels import knn_cells
+
+        X = self._require().data
+        n, dim = X.shape
+        m = min(n, k + self.extra)
+        nq = len(Q)
+        qs, slack = self._prep(Q)
+        cand_d = np.empty((nq, m))
+        cand = np.empty((nq, m), dtype=np.int64)
+        n_full = np.zeros(nq, dtype=np.int64)
+        knn_cells(qs, Q, slack, self._xp.data, X, self._rows, self._offsets, self._centres,
+                  self._radius, self._point_dist, self._cell_of, self._n_clustered,
+                  self.n_first, cand_d, cand, n_full)
+        self.full_distances_ = n_full
+        diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, dim) - Q[:, None, :]
+        d = rowwise_sqnorm(diff.reshape(nq * m, dim)).reshape(nq, m)
+        d, idx = sort_pairs(d, cand)
+        d, idx = d[:, :k], idx[:, :k]
+        if m < n:
+            tol = 4.0 * dim * EPS64
+            bad = np.flatnonzero(~(cand_d[:, m - 1] > cand_d[:, k - 1] * (1.0 + tol) + 1e-300))
+            self.n_fallbacks += int(bad.size)
+            for q in bad:
+                d[q], idx[q] = self._exact_topk(Q[q], k)
+        return d, idx
+
+
+__all__ = ["IVFBackend", "default_cells"]
