@@ -121,6 +121,21 @@ def rowwise_sqnorm(diff: F64) -> F64:
     return np.einsum("ij,ij->i", diff, diff)
 
 
+def candidate_sqdist(X: npt.NDArray[Any], Q: F64, cand: npt.NDArray[np.integer[Any]],
+                     k: int | None = None) -> tuple[F64, I64]:
+    """Exact squared distances of each query's candidate rows, sorted by ``(sqdist, index)``.
+
+    ``cand`` is ``(nq, m)`` rows of ``X`` per query of ``Q``; the result is the
+    first ``k`` (all if None) of each row, as :func:`exact_sqdist` computes them.
+    """
+    nq, m = cand.shape
+    rows: I64 = cand.astype(np.int64, copy=False)
+    diff = X[rows.ravel()].astype(np.float64).reshape(nq, m, -1) - Q[:, None, :]
+    d = rowwise_sqnorm(diff.reshape(nq * m, -1)).reshape(nq, m)
+    d, idx = sort_pairs(d, rows)
+    return (d, idx) if k is None else (d[:, :k], idx[:, :k])
+
+
 @dataclass
 class Neighbourhoods:
     """Ragged neighbour lists in compressed-row form.
@@ -383,11 +398,8 @@ class NeighborBackend(ABC):
         back to an exact scan of all rows.
         """
         X = self._require().data
-        nq, m = cand.shape
-        diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, -1) - Q[:, None, :]
-        d = rowwise_sqnorm(diff.reshape(nq * m, -1)).reshape(nq, m)
-        d, idx = sort_pairs(d, cand.astype(np.int64))
-        d, idx = d[:, :k], idx[:, :k]
+        m = cand.shape[1]
+        d, idx = candidate_sqdist(X, Q, cand, k)
         bad = np.flatnonzero(~(lower_bound > d[:, -1]))
         if m < X.shape[0]:
             for q in bad:

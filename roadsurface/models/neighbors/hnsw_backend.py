@@ -25,9 +25,8 @@ from ._base import (
     I64,
     SMALL_BATCH,
     NeighborBackend,
+    candidate_sqdist,
     centred_float32,
-    rowwise_sqnorm,
-    sort_pairs,
 )
 
 
@@ -102,8 +101,4 @@ class HNSWBackend(NeighborBackend):
         nq = len(Q)
         cand, _ = self._index.knn_query(qs, k=m, num_threads=1 if nq <= SMALL_BATCH else -1)
         cand = cand.astype(np.int64)
-        nq = len(Q)
-        diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, -1) - Q[:, None, :]
-        d = rowwise_sqnorm(diff.reshape(nq * m, -1)).reshape(nq, m)
-        d, cand = sort_pairs(d, cand)
-        return d[:, :k], cand[:, :k]
+        return candidate_sqdist(X, Q, cand, k)

@@ -47,9 +47,7 @@ from ._base import (
     F64,
     I64,
     TrainingStore,
-    rowwise_sqnorm,
     screening_bound,
-    sort_pairs,
 )
 from .projected import ProjectedBackend
 
@@ -217,17 +215,11 @@ class IVFBackend(ProjectedBackend):
                   self._radius, self._point_dist, self._cell_of, self._n_clustered,
                   self.n_first, cand_d, cand, n_full)
         self.full_distances_ = n_full
-        diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, dim) - Q[:, None, :]
-        d = rowwise_sqnorm(diff.reshape(nq * m, dim)).reshape(nq, m)
-        d, idx = sort_pairs(d, cand)
-        d, idx = d[:, :k], idx[:, :k]
-        if m < n:
-            tol = 4.0 * dim * EPS64
-            bad = np.flatnonzero(~(cand_d[:, m - 1] > cand_d[:, k - 1] * (1.0 + tol) + 1e-300))
-            self.n_fallbacks += int(bad.size)
-            for q in bad:
-                d[q], idx[q] = self._exact_topk(Q[q], k)
-        return d, idx
+        # Outside the m candidates every point is at least the m-th kernel
+        # distance away (pruned ones strictly more); the kernel's sums and
+        # exact_sqdist's differ by rounding only, at most 2 d eps64 relative.
+        lower = cand_d[:, m - 1] * (1.0 - 4.0 * dim * EPS64) if m < n else np.full(nq, np.inf)
+        return self._refine_certified(Q, k, cand, lower)
 
 
 __all__ = ["IVFBackend", "default_cells"]

@@ -41,11 +41,10 @@ from ._base import (
     NeighborBackend,
     Neighbourhoods,
     TrainingStore,
+    candidate_sqdist,
     centred_float32,
     exact_sqdist,
-    rowwise_sqnorm,
     screening_bound,
-    sort_pairs,
 )
 
 
@@ -181,11 +180,7 @@ class ProjectedBackend(NeighborBackend):
         qs, slack = self._prep(Q)
         a, cand = self._search(qs, m)
         cand = cand.astype(np.int64)
-        nq = len(Q)
-        diff = X[cand.ravel()].astype(np.float64).reshape(nq, m, -1) - Q[:, None, :]
-        d = rowwise_sqnorm(diff.reshape(nq * m, -1)).reshape(nq, m)
-        d, idx = sort_pairs(d, cand)
-        d, idx = d[:, :k], idx[:, :k]
+        d, idx = candidate_sqdist(X, Q, cand, k)
         if m < n:
             lower = a[:, -1].astype(np.float64) - slack
             bad = np.flatnonzero(~(lower > d[:, -1]))
