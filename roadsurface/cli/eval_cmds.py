@@ -121,6 +121,10 @@ def register(app: typer.Typer) -> None:
         bandwidth: float = typer.Option(0.505, help="Nadaraya-Watson sigma (Sec. 5.3)."),
         neighbors: int = typer.Option(10, help="Nadaraya-Watson K (Algorithm 4)."),
         tune: bool = typer.Option(False, "--tune", help="Nadaraya-Watson: choose sigma and K on the validation runs."),
+        backend: str = typer.Option("auto", help="Nadaraya-Watson neighbour search: 'auto' (brute on small sets, "
+                                    "else ivf), the exact 'ivf', 'pca', 'brute', 'faiss', 'sklearn', 'heap' "
+                                    "(literal Algorithm 4, slow), or the approximate 'hnsw'. Exact ones give "
+                                    "identical predictions (docs/nw.md)."),
         seed: int = typer.Option(0, help="Seed of the train/validation split and the LSTM."),
         normalisation: str = typer.Option("zscore", help="'zscore' (default), 'thesis' (eq. 5.1 as printed) or 'minmax'; fitted on the training runs."),
         window: int = typer.Option(10, help="Samples per window."),
@@ -143,7 +147,7 @@ def register(app: typer.Typer) -> None:
                 rec = train(
                     model, runs, out, preset=preset, epochs=epochs, seed=seed, normalisation=normalisation,
                     window=window, val_fraction=val_fraction, bandwidth=bandwidth, n_neighbors=neighbors,
-                    tune=tune, hidden_sizes=_ints(hidden_sizes, "--hidden-sizes"), force=force,
+                    tune=tune, hidden_sizes=_ints(hidden_sizes, "--hidden-sizes"), backend=backend, force=force,
                     progress=progress, console=err_console,
                 )
         except PipelineError as exc:

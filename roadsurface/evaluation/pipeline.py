@@ -587,10 +587,16 @@ def fit_nw(
     n_neighbors: int = THESIS_NEIGHBORS,
     name: str = "nadaraya_watson",
     extra: Mapping[str, Any] | None = None,
+    backend: str = "auto",
 ) -> FittedModel:
-    """Fit Nadaraya-Watson (Algorithm 4 + eq. 4.9, Table 5.8 lookup) on the training windows."""
+    """Fit Nadaraya-Watson (Algorithm 4 + eq. 4.9, Table 5.8 lookup) on the training windows.
+
+    ``backend`` is the neighbour search (``roadsurface.models.neighbors``);
+    every exact one gives the same predictions.
+    """
     cls = _nw_class()
-    kwargs: dict[str, Any] = {"bandwidth": float(bandwidth), "n_neighbors": int(n_neighbors)}
+    kwargs: dict[str, Any] = {"bandwidth": float(bandwidth), "n_neighbors": int(n_neighbors),
+                              "backend": backend}
     if _accepts(cls, "normaliser"):
         kwargs["normaliser"] = normaliser
     model = cls(**kwargs)
@@ -886,11 +892,15 @@ def train(
     n_neighbors: int = THESIS_NEIGHBORS,
     tune: bool = False,
     hidden_sizes: Sequence[int] | None = None,
+    backend: str = "auto",
     force: bool = False,
     progress: bool = True,
     console: Console | None = None,
 ) -> dict[str, Any]:
     """Train ``model`` (``"lstm"`` or ``"nw"``) on the non-test runs of ``runs_dir``; save to ``out``.
+
+    ``backend`` is Nadaraya-Watson's neighbour search (one of
+    ``roadsurface.models.neighbors.BACKEND_NAMES``).
 
     Runs marked ``train`` / ``val`` keep their split; ``trainval`` runs and
     runs without a split are split by run (``val_fraction``); ``test`` runs
@@ -901,6 +911,11 @@ def train(
         raise ValueError(f"model must be 'lstm' or 'nw', got {model!r}")
     if normalisation not in NORMALISE_METHODS:
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {normalisation!r}")
+    if model == "nw":
+        from ..models.neighbors import BACKEND_NAMES
+
+        if backend not in BACKEND_NAMES:
+            raise ValueError(f"backend must be one of {', '.join(BACKEND_NAMES)}, got {backend!r}")
     dest = Path(out)
     if dest.exists() and not force:
         raise OutputExistsError(f"{dest} exists; pass --force to overwrite it")
@@ -932,7 +947,7 @@ def train(
             extra = {"tuning": to_jsonable(tuning), "tuning_seconds": tuning["tuning_seconds"]}
             con.print(f"best on validation: sigma={bandwidth:g}, K={n_neighbors}")
         fm = fit_nw(data.train, data.normaliser, bandwidth, n_neighbors,
-                    "nadaraya_watson_tuned" if tune else "nadaraya_watson", extra)
+                    "nadaraya_watson_tuned" if tune else "nadaraya_watson", extra, backend)
     if dest.exists():
         shutil.rmtree(dest)
     storage = save_fitted(fm, dest, data.normaliser, record, force=True)

@@ -69,6 +69,24 @@ def test_train_and_evaluate_nadaraya_watson(tmp_path, run_dir):
     assert r.exit_code == 2 and "not a saved model" in r.output
 
 
+def test_train_nadaraya_watson_with_a_chosen_backend(tmp_path, run_dir):
+    from roadsurface.models import load_model
+
+    default = tmp_path / "nw"
+    ivf = tmp_path / "nw_ivf"
+    assert invoke("train", "--model", "nw", "--runs", str(run_dir), "--out", str(default), "--no-progress").exit_code == 0
+    r = invoke("train", "--model", "nw", "--backend", "ivf", "--runs", str(run_dir), "--out", str(ivf), "--no-progress")
+    assert r.exit_code == 0, r.output
+    rec = json.loads((ivf / "training_run.json").read_text())
+    assert rec["hyperparameters"]["backend"] == "ivf"
+    a, b = load_model(default), load_model(ivf)
+    assert b.backend_.name == "ivf" and a.backend_.name == "brute"  # the tiny set is below auto's threshold
+    X = np.random.default_rng(0).normal(size=(20, *a.input_shape_))
+    np.testing.assert_array_equal(a.predict_mu(X), b.predict_mu(X))  # exact backends: same predictions
+    r = invoke("train", "--model", "nw", "--backend", "kdtree", "--runs", str(run_dir), "--out", str(tmp_path / "m"))
+    assert r.exit_code == 2 and "backend must be one of" in r.output and "ivf" in r.output
+
+
 def test_train_and_evaluate_lstm(tmp_path, run_dir):
     torch.set_num_threads(1)
     model_dir = tmp_path / "lstm"
