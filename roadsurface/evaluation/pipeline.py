@@ -912,10 +912,9 @@ def train(
     if normalisation not in NORMALISE_METHODS:
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {normalisation!r}")
     if model == "nw":
-        from ..models.neighbors import BACKEND_NAMES
+        from ..models.neighbors import check_backend_name
 
-        if backend not in BACKEND_NAMES:
-            raise ValueError(f"backend must be one of {', '.join(BACKEND_NAMES)}, got {backend!r}")
+        check_backend_name(backend)  # before any run is read
     dest = Path(out)
     if dest.exists() and not force:
         raise OutputExistsError(f"{dest} exists; pass --force to overwrite it")

@@ -84,7 +84,7 @@ def test_train_nadaraya_watson_with_a_chosen_backend(tmp_path, run_dir):
     X = np.random.default_rng(0).normal(size=(20, *a.input_shape_))
     np.testing.assert_array_equal(a.predict_mu(X), b.predict_mu(X))  # exact backends: same predictions
     r = invoke("train", "--model", "nw", "--backend", "kdtree", "--runs", str(run_dir), "--out", str(tmp_path / "m"))
-    assert r.exit_code == 2 and "backend must be one of" in r.output and "ivf" in r.output
+    assert r.exit_code == 2 and "unknown backend 'kdtree'; expected one of" in r.output and "ivf" in r.output
 
 
 def test_train_and_evaluate_lstm(tmp_path, run_dir):

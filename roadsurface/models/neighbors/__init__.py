@@ -66,17 +66,23 @@ def choose_backend(n_train: int, dim: int, n_queries: int | None = None) -> str:
     return "ivf"
 
 
+def check_backend_name(name: Any) -> str:
+    """``name`` if it is a backend name or ``"auto"``, else a ``ValueError`` listing them."""
+    if name not in BACKEND_NAMES:
+        raise ValueError(f"unknown backend {name!r}; expected one of {', '.join(BACKEND_NAMES)}")
+    return str(name)
+
+
 def make_backend(name: str, n_train: int, dim: int, **options: Any) -> NeighborBackend:
     """Instantiate backend ``name`` (``"auto"`` resolved by :func:`choose_backend`)."""
-    if name == "auto":
+    if check_backend_name(name) == "auto":
         name = choose_backend(n_train, dim)
-    if name not in BACKENDS:
-        raise ValueError(f"unknown backend {name!r}; expected one of {', '.join(BACKEND_NAMES)}")
     return BACKENDS[name](**options)
 
 
 __all__ = [
     "BACKENDS", "BACKEND_NAMES", "BruteBackend", "FaissBackend", "HNSWBackend", "HeapBackend", "IVFBackend",
-    "NeighborBackend", "Neighbourhoods", "ProjectedBackend", "SklearnBackend", "TrainingStore", "choose_backend",
+    "NeighborBackend", "Neighbourhoods", "ProjectedBackend", "SklearnBackend", "TrainingStore", "check_backend_name",
+    "choose_backend",
     "exact_sqdist", "make_backend", "screening_slack", "sort_pairs",
 ]

@@ -39,7 +39,7 @@ from sklearn.exceptions import NotFittedError
 
 from ...data.channels import CHANNEL_NAMES
 from ..persistence import ModelFileError, check_channels, load_npz, save_model, save_npz
-from . import BACKEND_NAMES, NeighborBackend, Neighbourhoods, TrainingStore, make_backend
+from . import NeighborBackend, Neighbourhoods, TrainingStore, check_backend_name, make_backend
 
 TRAIN_FILE = "train.npz"
 
@@ -133,8 +133,7 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         k = self.n_neighbors
         if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
             raise ValueError(f"n_neighbors must be a positive integer or None, got {k!r}")
-        if self.backend not in BACKEND_NAMES:
-            raise ValueError(f"unknown backend {self.backend!r}; expected one of {', '.join(BACKEND_NAMES)}")
+        check_backend_name(self.backend)
         if self.backend_options is not None and not isinstance(self.backend_options, dict):
             raise ValueError(f"backend_options must be a dict or None, got {self.backend_options!r}")
 

@@ -94,7 +94,7 @@ def _visit(q: int, i: int, row: int, centre_dist: float, point_dist: float, boun
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, offsets: Any,
-              centres: Any, radius: Any, point_dist: Any, cell_of: Any, n_clustered: int,
+              centres: Any, radius: Any, point_dist: Any, cell_of_row: Any, n_clustered: int,
               n_first: int, out_d: Any, out_i: Any, n_full: Any) -> None:
     """The ``m = out_d.shape[1]`` nearest training rows of every query, sorted by (distance, row).
 
@@ -109,7 +109,8 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
         the original row of each position
     centres : (C, p) float32; radius : (C,) float64, largest ``|x - c|`` of the
         clustered points of each cell
-    point_dist : (n,) float64, ``|x - c|`` to the point's own centre; cell_of : (n,) int64
+    point_dist : (n,) float64, ``|x - c|`` to the point's own centre
+    cell_of_row : (n_rows,) int64, the cell of each original row (used for the tail)
     n_first : number of nearest cells visited first (they set a tight bound early)
     out_d, out_i : (nq, m) results, exact float64 squared distances and rows
     n_full : (nq,) int64, zeros; set to the number of full distances computed per query
@@ -162,7 +163,8 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
                 bound = _visit(q, i, rows[i], cdist[c], point_dist[i], bound, sl, qp, Xp, qfull,
                                Xfull, hd, hi, n_full)
         for i in range(n_clustered, n):
-            bound = _visit(q, i, rows[i], cdist[cell_of[i]], point_dist[i], bound, sl, qp, Xp,
+            row = rows[i]
+            bound = _visit(q, i, row, cdist[cell_of_row[row]], point_dist[i], bound, sl, qp, Xp,
                            qfull, Xfull, hd, hi, n_full)
         # heap -> sorted by (distance, row): m is small, insertion sort
         for a in range(1, m):

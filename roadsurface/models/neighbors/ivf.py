@@ -105,8 +105,8 @@ class IVFBackend(ProjectedBackend):
 
     name = "ivf"
     exact = True
-    # The kernel brings its own threads; BLAS only projects the queries. Not
-    # entering the single-thread limits saves ~0.1 ms per single query.
+    # The kernel brings its own threads and projects the queries itself (no
+    # BLAS); not entering the single-thread limits saves ~0.1 ms per query.
     uses_blas = False
     uses_faiss = False
     blas_single_always = False
@@ -168,7 +168,6 @@ class IVFBackend(ProjectedBackend):
         cell_of = self._cell_of_row[rows]
         self._xp = TrainingStore(proj[rows])
         self._rows = rows
-        self._cell_of = cell_of
         self._point_dist = centre_distances(self._xp.data, self._centres, cell_of)
         self._offsets = np.searchsorted(cell_of, np.arange(self.n_cells_ + 1)).astype(np.int64)
         radius = np.zeros(self.n_cells_)
@@ -189,7 +188,6 @@ class IVFBackend(ProjectedBackend):
             return
         self._xp.append(pr)
         self._rows = np.concatenate([self._rows, np.arange(start, stop, dtype=np.int64)])
-        self._cell_of = np.concatenate([self._cell_of, cell])
         self._point_dist = np.concatenate([self._point_dist, centre_distances(pr, self._centres, cell)])
 
     # -- queries -----------------------------------------------------------
@@ -212,7 +210,7 @@ class IVFBackend(ProjectedBackend):
         cand = np.empty((nq, m), dtype=np.int64)
         n_full = np.zeros(nq, dtype=np.int64)
         knn_cells(qs, Q, slack, self._xp.data, X, self._rows, self._offsets, self._centres,
-                  self._radius, self._point_dist, self._cell_of, self._n_clustered,
+                  self._radius, self._point_dist, self._cell_of_row, self._n_clustered,
                   self.n_first, cand_d, cand, n_full)
         self.full_distances_ = n_full
         # Outside the m candidates every point is at least the m-th kernel
