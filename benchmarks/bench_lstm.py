@@ -48,9 +48,11 @@ import pandas as pd
 import torch
 
 from roadsurface.data.channels import CHANNEL_NAMES
-from roadsurface.data.runs import Run, RunMetadata, read_runs
+from roadsurface.data.run_folders import read_runs
+from roadsurface.data.run_metadata import RunMetadata
+from roadsurface.data.runs import Run
 from roadsurface.data.windows import protocol_datasets
-from roadsurface.models.lstm import (
+from roadsurface.models.neural import (
     PRESETS,
     LSTMClassifier,
     LSTMNetwork,

@@ -9,7 +9,8 @@ runs.
 
 Measured in one process, so ratios are meaningful on a busy machine:
 
-* ours: ``NadarayaWatsonClassifier(bandwidth=0.505, n_neighbors=10)`` with each
+* ours: ``NadarayaWatsonClassifier(bandwidth=0.505, n_neighbors=10)`` (fitted with
+  each surface's nominal mu, ``nominal_mu``) with each
   backend (``ivf`` is what ``backend="auto"`` picks at this size) -
   single-query latency (one ``predict_mu`` call per query; median and 10th
   percentile over the queries) and batched cost per query (one call on all
@@ -27,11 +28,23 @@ Measured in one process, so ratios are meaningful on a busy machine:
 test runs of a run folder (``split`` metadata, e.g. the cache that
 ``roadsurface reproduce`` simulates), z-score normalised as in reproduce.
 
+``--auto`` benchmarks the ``backend="auto"`` choice instead: on random
+windows without structure (independent uniform and normal values, 36,000 x
+150 by default, ``--auto-n``) and on road windows (the synthetic set, or
+``--runs DIR``) it fits ``auto``, ``brute`` and ``ivf`` and times their K = 10
+neighbour search (``backend_.kneighbors``; median single-query latency and
+one batch of all queries) against scikit-learn's
+``NearestNeighbors(algorithm="brute")``, all in one process, in alternating
+rounds (best of ``--auto-rounds``); ratios are against our ``brute``. Writes
+``bench_nw_auto.json``.
+
 Usage::
 
     python benchmarks/bench_nw.py --out bench_out            # 1x and 10x (< 4 min)
     python benchmarks/bench_nw.py --scales 100 --out ...      # ivf and pca only; ~10 GB RAM
     python benchmarks/bench_nw.py --scales 1 --runs RUNS_DIR  # simulated thesis runs
+    python benchmarks/bench_nw.py --auto --runs RUNS_DIR --out ...   # auto vs brute, random and real (~2 min)
+    python benchmarks/bench_nw.py --backends hnsw --no-baselines --out ...  # HNSW recall@10 vs brute, 1x and 10x
 
 Writes ``bench_nw.json`` and ``bench_nw.png`` into ``--out``.
 """
@@ -49,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from roadsurface.data.surfaces import MuToSurface
-from roadsurface.models.nadaraya_watson import NadarayaWatsonClassifier
+from roadsurface.models.neighbors.nadaraya_watson import NadarayaWatsonClassifier, nominal_mu
 
 THESIS_S_PER_QUERY = 0.218  # Sec. 5.4, Table 5.10
 SIGMA, K = 0.505, 10
@@ -91,7 +104,7 @@ def dataset(scale: int, seed: int = 0) -> dict[str, np.ndarray]:
 
 def run_dataset(folder: Path) -> dict[str, np.ndarray]:
     """Training and test windows of a run folder (z-score, as ``roadsurface reproduce``)."""
-    from roadsurface.data.runs import read_runs
+    from roadsurface.data.run_folders import read_runs
     from roadsurface.data.windows import protocol_datasets
 
     data = protocol_datasets(read_runs(folder), method="zscore")
@@ -140,13 +153,16 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
         backends.remove("hnsw")
     if scale >= 100:
         backends = ["ivf", "pca"]  # memory: the other exact indexes would copy the 2 GB of windows
+    if args.backends:  # the first one is the agreement reference: keep brute (exact) first
+        wanted = ["brute", *(b for b in args.backends.split(",") if b != "brute")]
+        backends = [b for b in wanted if b in backends]
     exact_idx = None
     exact_mu = exact_surface = None
     for name in backends:
         opts = HNSW_GROWTH_OPTIONS if (name == "hnsw" and scale > 1) else None
         t = time.perf_counter()
         clf = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend=name,
-                                       backend_options=opts).fit(X, y)
+                                       backend_options=opts).fit(X, y, mu=nominal_mu(y))
         fit_s = time.perf_counter() - t
         entry: dict[str, Any] = {"fit_s": fit_s}
         slow = name == "sklearn"  # a ball tree in 150 dimensions: measure on fewer queries
@@ -183,7 +199,7 @@ def run_scale(scale: int, args: argparse.Namespace, res: dict[str, Any]) -> None
             f" (p10 {fmt(entry['single']['p10_s'])}) | batch {fmt(entry['batch']['per_query_s'])}/query"
             f" | recall {entry['recall_at_10']:.4f} same surface {entry['same_surface']:.4f}{extra}")
         del clf
-    if scale == 1:
+    if scale == 1 and not args.no_baselines:
         out["baselines"] = baselines(X, y, Q, q_single, args)
     res["scales"][str(scale)] = out
 
@@ -194,10 +210,10 @@ def baselines(X: np.ndarray, y: np.ndarray, Q: np.ndarray, q_single: np.ndarray,
     from statsmodels.nonparametric.kernel_regression import KernelReg
 
     X2 = X.reshape(len(X), -1)
-    mu = np.array([0.1, 0.5, 0.9])[y]
+    mu = nominal_mu(y)
     base: dict[str, Any] = {}
 
-    heap = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend="heap").fit(X, y)
+    heap = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend="heap").fit(X, y, mu=mu)
     hq = q_single[: args.heap_queries]
     base["heap"] = single_latency(heap.predict_mu, hq)
     log(f"  heap reference (Algorithm 4, {len(hq)} queries): median {fmt(base['heap']['median_s'])}")
@@ -223,7 +239,7 @@ def baselines(X: np.ndarray, y: np.ndarray, Q: np.ndarray, q_single: np.ndarray,
         t = time.perf_counter()
         kr.fit(kq)
         per = (time.perf_counter() - t) / len(kq)
-    ours_all = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=None).fit(X[sub], y[sub])
+    ours_all = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=None).fit(X[sub], y[sub], mu=mu[sub])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         check = kr.fit(kq)[0]
@@ -239,8 +255,13 @@ def baselines(X: np.ndarray, y: np.ndarray, Q: np.ndarray, q_single: np.ndarray,
 
 
 def summary(res: dict[str, Any]) -> None:
-    if "1" not in res["scales"]:
-        print(json.dumps(res["scales"], indent=1))
+    if "1" not in res["scales"] or "baselines" not in res["scales"]["1"]:
+        for sc, e in res["scales"].items():
+            print(f"\n=== {sc}x ({e['n_train']:,} training windows), K = {K} ===")
+            for n, b in e["backends"].items():
+                print(f"NW {n:8s} single {fmt(b['single']['median_s'])} batch {fmt(b['batch']['per_query_s'])}"
+                      f"/query | recall@10 {b['recall_at_10']:.4f} identical {b['identical_neighbours']:.4f}"
+                      f" same surface {b['same_surface']:.4f} max |mu diff| {b['max_abs_mu_diff']:.3g}")
         return
     s1 = res["scales"]["1"]
     base = s1["baselines"]
@@ -319,6 +340,109 @@ def figure(res: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def auto_datasets(args: argparse.Namespace) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, training windows, query windows): random without structure, then road windows."""
+    rng = np.random.default_rng(args.seed)
+    n, nq = args.auto_n, args.auto_queries
+    shape = (WINDOW, CHANNELS)
+    out = []
+    for kind in args.auto_data.split(","):
+        if kind == "uniform":
+            out.append(("random uniform", rng.uniform(size=(n, *shape)), rng.uniform(size=(nq, *shape))))
+        elif kind == "normal":
+            out.append(("random normal", rng.normal(size=(n, *shape)), rng.normal(size=(nq, *shape))))
+        elif kind == "windows":
+            data = run_dataset(args.runs) if args.runs else dataset(1, args.seed)
+            Q = data["Q"]
+            name = f"windows of {args.runs}" if args.runs else "synthetic road windows"
+            out.append((name, data["X"], Q[:: max(1, len(Q) // nq)][:nq]))
+        else:
+            raise SystemExit(f"--auto-data: unknown data set {kind!r} (uniform, normal, windows)")
+    return out
+
+
+def time_search(fn: Any, Q: np.ndarray, n_single: int) -> dict[str, float]:
+    """Median single-query latency and batched cost per query of ``fn(Q) -> neighbours``."""
+    return {"single_s": single_latency(fn, Q[:: max(1, len(Q) // n_single)][:n_single])["median_s"],
+            "batch_s": batched(fn, Q, repeats=1)["per_query_s"]}
+
+
+AUTO_METHODS = ("brute", "auto", "ivf", "sklearn brute force")
+
+
+def run_auto(args: argparse.Namespace) -> dict[str, Any]:
+    """``backend="auto"`` against brute force on random and on road windows (module docstring).
+
+    Every method is fitted first, then timed in ``--auto-rounds`` rounds, one
+    method after the other in each; a method's time is its best round (the
+    machine's other load only ever adds time).
+    """
+    from sklearn.neighbors import NearestNeighbors
+
+    res: dict[str, Any] = {"python": sys.version.split()[0], "k": K, "rounds": args.auto_rounds, "datasets": {}}
+    for name, X, Qw in auto_datasets(args):
+        X2 = np.ascontiguousarray(X.reshape(len(X), -1), dtype=np.float32)
+        Q = np.ascontiguousarray(Qw.reshape(len(Qw), -1), dtype=np.float64)
+        y = np.arange(len(X2)) % 3
+        log(f"{name}: {len(X2):,} x {X2.shape[1]} training, {len(Q)} queries")
+        entry: dict[str, Any] = {"n_train": int(len(X2)), "dim": int(X2.shape[1]), "n_queries": int(len(Q))}
+        fns: dict[str, Any] = {}
+        ref = None
+        for method in AUTO_METHODS:
+            t = time.perf_counter()
+            e: dict[str, Any] = {}
+            if method == "sklearn brute force":
+                nn = NearestNeighbors(n_neighbors=K, algorithm="brute").fit(X2)
+                # float32 queries like its float32 training windows (mixed dtypes make
+                # scikit-learn copy the training set to float64 at every call: 10x slower)
+                fns[method] = lambda q, nn=nn: nn.kneighbors(q.astype(np.float32), n_neighbors=K)[1]
+                e["resolved"] = "sklearn"
+            else:
+                clf = NadarayaWatsonClassifier(bandwidth=SIGMA, n_neighbors=K, backend=method).fit(
+                    X2, y, mu=nominal_mu(y))
+                fns[method] = lambda q, b=clf.backend_: b.kneighbors(q, K)[1]
+                e["resolved"] = clf.backend_.name
+                if clf.backend_.auto_choice:
+                    e["reason"] = clf.backend_.auto_choice["reason"]
+            e["fit_s"] = time.perf_counter() - t
+            idx = fns[method](Q)
+            ref = idx if ref is None else ref
+            # sklearn computes float32 distances: near-ties may swap (ours are exact, float64)
+            e["same_neighbours"] = float(np.mean(np.all(np.sort(idx, axis=1) == np.sort(ref, axis=1), axis=1)))
+            entry[method] = e
+            log(f"  {method:20s} -> {e['resolved']:7s} fit {e['fit_s']:6.2f} s"
+                + (f" | {e['reason']}" if "reason" in e else ""))
+        for r in range(args.auto_rounds):
+            for method in AUTO_METHODS:
+                time.sleep(0.3)  # let the BLAS/OpenMP threads of the previous method go idle
+                t = time_search(fns[method], Q, args.single)
+                e = entry[method]
+                for key in ("single_s", "batch_s"):
+                    e[key] = min(e.get(key, np.inf), t[key])
+                    e.setdefault(f"{key}_rounds", []).append(t[key])
+            log(f"  round {r + 1}: " + ", ".join(
+                f"{m} {entry[m]['single_s_rounds'][-1] * 1e3:.3f}/{entry[m]['batch_s_rounds'][-1] * 1e3:.3f} ms"
+                for m in AUTO_METHODS))
+        b = entry["brute"]
+        for method in AUTO_METHODS:
+            e = entry[method]
+            e["single_vs_brute"] = e["single_s"] / b["single_s"]
+            e["batch_vs_brute"] = e["batch_s"] / b["batch_s"]
+            log(f"  {method:20s} -> {e['resolved']:7s} single {fmt(e['single_s'])} | batch {fmt(e['batch_s'])}/query"
+                f" | vs brute {e['single_vs_brute']:.2f} / {e['batch_vs_brute']:.2f}"
+                f" | same neighbours {e['same_neighbours']:.3f}")
+        res["datasets"][name] = entry
+    print("\n=== backend='auto' (time / our brute's time, same process; < 1 is faster) ===")
+    print(f"{'data':32s} {'auto ->':8s} {'auto single':>11s} {'auto batch':>10s} {'ivf single':>10s}"
+          f" {'ivf batch':>9s} {'sk single':>9s} {'sk batch':>8s} {'brute single/batch':>20s}")
+    for name, e in res["datasets"].items():
+        a, i, sk = e["auto"], e["ivf"], e["sklearn brute force"]
+        print(f"{name[:32]:32s} {a['resolved']:8s} {a['single_vs_brute']:11.2f} {a['batch_vs_brute']:10.2f}"
+              f" {i['single_vs_brute']:10.2f} {i['batch_vs_brute']:9.2f} {sk['single_vs_brute']:9.2f}"
+              f" {sk['batch_vs_brute']:8.2f} {e['brute']['single_s'] * 1e3:9.3f} / {e['brute']['batch_s'] * 1e3:.3f} ms")
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scales", default="1,10", help="training-set multiples of 36,046 (default 1,10; "
@@ -328,11 +452,30 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--heap-queries", type=int, default=3)
     p.add_argument("--kernelreg-queries", type=int, default=5)
     p.add_argument("--hnsw-max-scale", type=int, default=10)
+    p.add_argument("--backends", default=None, help="comma list of backends to run (brute, the "
+                   "agreement reference, is always run first), e.g. 'hnsw' for the HNSW recall alone")
+    p.add_argument("--no-baselines", action="store_true", help="skip the heap, scikit-learn and "
+                   "KernelReg baselines at 1x (and the figure, which needs them)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--runs", type=Path, default=None, help="run folder: benchmark its real windows "
                    "instead of the synthetic set (scale 1 only)")
     p.add_argument("--out", type=Path, default=Path("bench_out"))
+    p.add_argument("--auto", action="store_true", help="benchmark backend='auto' against brute force on "
+                   "random and on road windows (--runs or the synthetic set) instead")
+    p.add_argument("--auto-n", type=int, default=36_000, help="random training windows for --auto")
+    p.add_argument("--auto-data", default="uniform,normal,windows", help="data sets for --auto")
+    p.add_argument("--auto-rounds", type=int, default=3, help="timing rounds for --auto (best counts)")
+    p.add_argument("--auto-queries", type=int, default=256, help="queries per data set for --auto "
+                   "(single-query latency on --single of them)")
     args = p.parse_args(argv)
+    if args.auto:
+        t0 = time.perf_counter()
+        res = run_auto(args)
+        res["total_s"] = time.perf_counter() - t0
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "bench_nw_auto.json").write_text(json.dumps(res, indent=2) + "\n")
+        log(f"total {res['total_s']:.0f} s; wrote {args.out / 'bench_nw_auto.json'}")
+        return 0
     scales = [int(s) for s in args.scales.split(",")]
     if args.runs and scales != [1]:
         p.error("--runs needs --scales 1")
@@ -345,9 +488,11 @@ def main(argv: list[str] | None = None) -> int:
     summary(res)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_nw.json").write_text(json.dumps(res, indent=2) + "\n")
-    if "1" in res["scales"]:
+    wrote = [args.out / "bench_nw.json"]
+    if "baselines" in res["scales"].get("1", {}):
         figure(res, args.out / "bench_nw.png")
-    log(f"total {res['total_s']:.0f} s; wrote {args.out / 'bench_nw.json'} and {args.out / 'bench_nw.png'}")
+        wrote.append(args.out / "bench_nw.png")
+    log(f"total {res['total_s']:.0f} s; wrote {' and '.join(str(w) for w in wrote)}")
     return 0
 
 

@@ -78,7 +78,7 @@ def full_catalog(jobs: int, base: float, out: Path | None) -> None:
     vx = np.concatenate([r.data["Vx_SM"].to_numpy() for r in res.runs])
     print(f"  Vx_SM over all runs: [{vx.min():.1f}, {vx.max():.1f}] km/h (negative: spun cars sliding backwards)")
     if out is not None:
-        from roadsurface.data.runs import write_runs
+        from roadsurface.data.run_folders import write_runs
 
         write_runs(res.runs, out, force=True)
         print(f"  written to {out}")

@@ -11,7 +11,8 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from roadsurface.data.channels import CHANNEL_NAMES  # noqa: E402
-from roadsurface.data.runs import Run, RunMetadata  # noqa: E402
+from roadsurface.data.run_metadata import RunMetadata  # noqa: E402
+from roadsurface.data.runs import Run  # noqa: E402
 
 
 def synthetic_run(

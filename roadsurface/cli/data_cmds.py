@@ -18,29 +18,36 @@ import typer
 from rich.markup import escape
 from rich.progress import track
 from rich.table import Table
+from rich.text import Text
 
 from .._io import OutputExistsError
-from ..data.catalog import SPLITS, Catalog
+from ..data.catalog import SPLITS, Catalog, CatalogError
 from ..data.channels import CHANNELS
-from ..data.importer import (
-    DEFAULT_PERIOD_S,
-    EXTRA_COLUMNS,
-    METHODS,
-    ImportOptions,
-    RunInfo,
-    import_files,
-    parse_mapping,
-    read_csv,
+from ..data.column_checks import DEFAULT_MAX_GAP
+from ..data.column_map import EXTRA_COLUMNS, load_mapping_file, merge_mappings, parse_mapping
+from ..data.csv_reader import read_csv
+from ..data.ground_truth import RunInfo
+from ..data.logformats import import_files
+from ..data.manifest import MANIFEST_NAME
+from ..data.problems import DataValidationError, ValidationReport, count_problems
+from ..data.resampling import DEFAULT_PERIOD_S, METHODS
+from ..data.run_checks import validate_run_file, validate_run_folder
+from ..data.run_folders import RunSet, read_runs
+from ..data.samples import ImportOptions
+from ..data.units import TIME_UNIT_CHOICES
+from ._common import (
+    EXIT_INVALID,
+    EXIT_USAGE,
+    console,
+    err_console,
+    error_message,
+    fail,
+    note_line,
+    one_line,
+    show_table,
+    user_errors,
+    warn_line,
 )
-from ..data.runs import MANIFEST_NAME, RunSet, read_runs
-from ..data.validation import (
-    DEFAULT_MAX_GAP,
-    DataValidationError,
-    ValidationReport,
-    validate_run_file,
-    validate_run_folder,
-)
-from ._common import EXIT_INVALID, EXIT_USAGE, console, err_console, fail, user_errors
 
 
 class CatalogFormat(StrEnum):
@@ -61,23 +68,47 @@ _MAX_GAP_HELP = (
 )
 _LENIENT_HELP = (
     "Repair gaps of up to --max-gap samples and isolated empty/NaN cells by linear "
-    "interpolation (warns with counts) instead of refusing the file."
+    "interpolation (warns with counts) and drop a truncated last line, instead of refusing the file."
+)
+_TIME_UNIT_HELP = (
+    "Unit of the time column: s, ms, us, or auto (a units row's unit, else seconds; a median "
+    "time step of 1 s or more is then refused as probably milliseconds)."
 )
 
 
-def _print_report(report: ValidationReport, show_ok: bool = True) -> None:
+def _error_line(message: str) -> None:
+    """Print ``error: message`` on stderr, literally and on one line, without exiting."""
+    err_console.print(f"[red]error:[/] {escape(one_line(message))}", highlight=False)
+
+
+def _print_report(report: ValidationReport) -> None:
     for p in report.errors:
-        err_console.print(f"[red]error:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
+        _error_line(str(p))
     for p in report.warnings:
-        err_console.print(f"[yellow]warning:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
+        warn_line(str(p))
     for note in report.notes:
-        err_console.print(f"[dim]{escape(report.file)}: {escape(note)}[/]", highlight=False, soft_wrap=True)
-    if report.ok and show_ok and not report.warnings:
-        console.print(f"[green]ok[/] {escape(report.file)}", highlight=False)
+        note_line(f"{report.file}: {note}", "dim")
+
+
+def _cell(value: object) -> Text:
+    """A table cell shown literally (no Rich markup)."""
+    return Text(str(value))
+
+
+_MAP_FILE_HELP = (
+    'A JSON or TOML file of column / signal renames, {"signal name": "channel"} (targets as for --map); '
+    "--map items override it."
+)
+_DBC_HELP = (
+    "CAN database (.dbc, or .kcd/.sym/.arxml) that decodes CAN logs; default the shipped roadsurface.dbc "
+    "(signal names = channel names)."
+)
 
 
 def import_cmd(
-    files: list[Path] = typer.Argument(..., help="CSV files with CarSim channel names (or mapped with --map)."),
+    files: list[Path] = typer.Argument(
+        ..., help="Files to import, by suffix: .csv (CarSim channel names, or mapped), .mf4/.mdf (ASAM MDF), "
+        ".blf/.asc/.trc/.log (CAN logs, decoded with --dbc)."),
     out: Path = typer.Option(..., "--out", "-o", help="Run folder to write into (created if needed)."),
     surface: str | None = typer.Option(None, help="Road surface of the whole run: ice, wet or dry."),
     mu: float | None = typer.Option(None, help="Road friction of the whole run (instead of --surface)."),
@@ -85,32 +116,47 @@ def import_cmd(
     target_speed: float | None = typer.Option(None, "--target-speed", help="Target speed of the maneuver, km/h."),
     vehicle: str | None = typer.Option(None, help="Vehicle name for the metadata."),
     run_id: str | None = typer.Option(None, "--run-id", help="Run id (one FILE only); default: the file name."),
-    source: str = typer.Option("carsim", help="Producer recorded in the metadata, e.g. carsim or log."),
+    source: str | None = typer.Option(
+        None, help="Producer recorded in the metadata, e.g. carsim or log; default carsim for CSV, log for MDF "
+        "and CAN logs."),
     map_: list[str] = typer.Option([], "--map", help=_MAP_HELP),
+    map_file: Path | None = typer.Option(None, "--map-file", help=_MAP_FILE_HELP),
+    dbc: Path | None = typer.Option(None, "--dbc", help=_DBC_HELP),
     period: float = typer.Option(DEFAULT_PERIOD_S, help="Run sample period in seconds (thesis: 0.1)."),
+    time_unit: str = typer.Option("auto", "--time-unit", help=_TIME_UNIT_HELP + " CSV only."),
     resample: str = typer.Option(
-        "auto", help="auto (box average when the input is at least 2x faster, else linear interpolation), "
-        "average or interpolate."
+        "auto", help="auto (box average when the input is at least 2x faster, else linear interpolation; "
+        "per signal for MDF and CAN logs), average or interpolate."
     ),
     lenient: bool = typer.Option(False, "--lenient", help=_LENIENT_HELP),
     max_gap: int = typer.Option(DEFAULT_MAX_GAP, "--max-gap", help=_MAX_GAP_HELP),
     force: bool = typer.Option(False, "--force", help="Overwrite runs that already exist in --out."),
 ) -> None:
-    """Import CSV files (CarSim exports, logs) as runs resampled to the run period.
+    """Import CSV files (CarSim exports, logs), MDF files and CAN logs as runs resampled to the run period.
 
-    Every file is checked first (channels, numbers, time, gaps, physical ranges); if
-    any file has a problem, all problems are listed with file, line and column, and
-    nothing is written (exit 2). Example:
+    Every file is checked first (channels, numbers, units, time, gaps, physical
+    ranges, labels against --surface / --mu); if any file has a problem, all
+    problems are listed with file, line (or sample) and column (or signal), and
+    nothing is written (exit 2). Examples:
 
         roadsurface import dlc_120.csv --out runs/ --surface dry --maneuver double_lane_change
+
+        roadsurface import drive.mf4 drive.blf --out runs/ --mu 0.35 --map-file car.toml --dbc car.dbc
     """
     if resample not in METHODS:
         fail(f"--resample must be one of {', '.join(METHODS)}, got {resample!r}")
+    if time_unit not in TIME_UNIT_CHOICES:
+        fail(f"--time-unit must be one of {', '.join(TIME_UNIT_CHOICES)}, got {time_unit!r}")
     if out.exists() and not out.is_dir():
-        fail(escape(f"--out {out} is a file; give a folder for the runs"))
+        fail(f"--out {out} is a file; give a folder for the runs")
+    if dbc is not None and not dbc.is_file():
+        fail(f"--dbc {dbc}: {'is a folder, not a CAN database' if dbc.is_dir() else 'no such file'}")
     with user_errors():
-        options = ImportOptions(period_s=period, mapping=parse_mapping(map_), lenient=lenient,
-                                max_gap=max_gap, method=resample)
+        mapping = parse_mapping(map_)
+        if map_file is not None:
+            mapping = merge_mappings(load_mapping_file(map_file), mapping)
+        options = ImportOptions(period_s=period, mapping=mapping, lenient=lenient,
+                                max_gap=max_gap, method=resample, time_unit=time_unit, dbc=dbc)
         info = RunInfo(run_id=run_id, source=source, surface=surface, mu=mu, maneuver=maneuver,
                        target_speed_kmh=target_speed, vehicle=vehicle)
     try:
@@ -121,32 +167,29 @@ def import_cmd(
         )
     except DataValidationError as exc:
         for report in exc.reports:
-            _print_report(report, show_ok=False)
-        n_err = len(exc.errors)
+            _print_report(report)
+        n_err = count_problems(exc.errors)
         hint = "; --lenient would repair some of them" if any(p.repairable for p in exc.errors) else ""
         fail(f"{n_err} problem(s) in {len({p.file for p in exc.errors})} file(s); nothing was written{hint}",
              EXIT_USAGE)
     except OutputExistsError as exc:
-        fail(escape(f"{exc}; nothing was written"), EXIT_USAGE)
+        fail(f"{exc}; nothing was written", EXIT_USAGE)
     except (ValueError, OSError) as exc:
-        fail(escape(str(exc)), EXIT_USAGE)
+        fail(error_message(exc), EXIT_USAGE)
     for report in result.reports:
-        for p in report.warnings:
-            err_console.print(f"[yellow]warning:[/] {escape(str(p))}", highlight=False, soft_wrap=True)
-        for note in report.notes:
-            err_console.print(f"[dim]{escape(report.file)}: {escape(note)}[/]", highlight=False, soft_wrap=True)
-    table = Table(title=f"imported into {out}")
+        _print_report(report)
+    table = Table(title=escape(f"imported into {out}"))
     for col in ("file", "run id", "input samples", "input interval (s)", "method", "samples", "duration (s)"):
         table.add_column(col, justify="right" if col not in ("file", "run id", "method") else "left",
-                         overflow="fold")
+                         overflow="fold", no_wrap=col == "run id")
     for run in result.runs:
         ex = run.meta.extra
-        table.add_row(
-            str(ex.get("imported_from")), run.run_id, str(ex.get("input_samples")),
-            f"{float(ex.get('input_median_interval_s', float('nan'))):.4g}", str(ex.get("resample_method")),
-            str(run.n_samples), f"{run.duration_s:.2f}",
-        )
-    console.print(table)
+        table.add_row(*map(_cell, (
+            ex.get("imported_from"), run.run_id, ex.get("input_samples"),
+            f"{float(ex.get('input_median_interval_s', float('nan'))):.4g}", ex.get("resample_method"),
+            run.n_samples, f"{run.duration_s:.2f}",
+        )))
+    show_table(table)
 
 
 def _read_run_set(path: Path) -> RunSet:
@@ -183,17 +226,17 @@ def inspect_cmd(
     Example: roadsurface inspect runs/
     """
     runs = _read_run_set(path)
-    table = Table(title=f"{len(runs)} run(s) in {path}")
+    table = Table(title=escape(f"{len(runs)} run(s) in {path}"))
     for col in ("run id", "source", "maneuver", "surface / mu", "split", "samples", "duration (s)", "period (s)"):
         table.add_column(col, justify="right" if col in ("samples", "duration (s)", "period (s)") else "left",
-                         overflow="fold")
+                         overflow="fold", no_wrap=col == "run id")
     for run in runs:
         m = run.meta
-        table.add_row(
+        table.add_row(*map(_cell, (
             run.run_id, m.source, m.maneuver or "-", _ground_truth(m.surface, m.mu, list(run.data.columns)),
-            m.split or "-", str(run.n_samples), f"{run.duration_s:.2f}", f"{m.sample_period_s:g}",
-        )
-    console.print(table)
+            m.split or "-", run.n_samples, f"{run.duration_s:.2f}", f"{m.sample_period_s:g}",
+        )))
+    show_table(table)
     ranges = Table(title=f"channel ranges over {runs.n_samples} samples")
     for col in ("channel", "unit", "min", "max", "description"):
         ranges.add_column(col, justify="right" if col in ("min", "max") else "left", overflow="fold")
@@ -204,7 +247,7 @@ def inspect_cmd(
         parts = [r.data[extra].to_numpy(dtype=np.float64) for r in runs if extra in r.data.columns]
         if parts:
             ranges.add_row(extra, "", *_min_max(np.concatenate(parts)), f"extra column in {len(parts)} run(s)")
-    console.print(ranges)
+    show_table(ranges)
 
 
 def validate_cmd(
@@ -212,6 +255,7 @@ def validate_cmd(
     map_: list[str] = typer.Option([], "--map", help=_MAP_HELP + " (CSV only)"),
     lenient: bool = typer.Option(False, "--lenient", help="Count repairable problems as warnings (CSV only)."),
     max_gap: int = typer.Option(DEFAULT_MAX_GAP, "--max-gap", help=_MAX_GAP_HELP),
+    time_unit: str = typer.Option("auto", "--time-unit", help=_TIME_UNIT_HELP + " (CSV only)"),
 ) -> None:
     """Check data without writing anything: exit 0 when valid, 1 with the reasons when not.
 
@@ -221,8 +265,10 @@ def validate_cmd(
     """
     if not path.exists():
         fail(f"{path}: no such file or folder")
+    if time_unit not in TIME_UNIT_CHOICES:
+        fail(f"--time-unit must be one of {', '.join(TIME_UNIT_CHOICES)}, got {time_unit!r}")
     with user_errors():
-        options = ImportOptions(mapping=parse_mapping(map_), lenient=lenient, max_gap=max_gap)
+        options = ImportOptions(mapping=parse_mapping(map_), lenient=lenient, max_gap=max_gap, time_unit=time_unit)
     reports: list[ValidationReport] = []
     if path.is_dir():
         has_runs = (path / MANIFEST_NAME).exists() or any(path.glob("*.parquet"))
@@ -237,15 +283,15 @@ def validate_cmd(
     else:
         reports.append(validate_run_file(path))
     for report in reports:
-        _print_report(report, show_ok=False)
-    n_err = sum(len(r.errors) for r in reports)
+        _print_report(report)
+    n_err = sum(count_problems(r.errors) for r in reports)
     files = reports
     if n_err:
         bad = sum(1 for r in reports if not r.ok)
         err_console.print(f"[bold red]invalid:[/] {n_err} problem(s) in {bad} of {len(files)} file(s)",
                           highlight=False)
         raise typer.Exit(EXIT_INVALID)
-    n_warn = sum(len(r.warnings) for r in reports)
+    n_warn = sum(count_problems(r.warnings) for r in reports)
     tail = f" ({n_warn} repairable problem(s) that --lenient repairs on import)" if n_warn else ""
     console.print(f"[green]valid:[/] {escape(str(path))}: {len(files)} file(s) checked{tail}", highlight=False)
 
@@ -283,7 +329,14 @@ def catalog_cmd(
     if split is not None and split not in SPLITS:
         fail(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
     with user_errors():
-        cat = Catalog.load(source)
+        try:
+            cat = Catalog.load(source)
+        except CatalogError as exc:
+            if len(exc.problems) < 2:
+                raise
+            for problem in exc.problems:  # every bad row, not only the first
+                _error_line(problem)
+            fail(f"{len(exc.problems)} problem(s) in catalog {source}", EXIT_USAGE)
         if split is not None:
             cat = cat.filter(split=split)
     df = _catalog_frame(cat)
@@ -292,14 +345,14 @@ def catalog_cmd(
         typer.echo(df.to_csv(index=False), nl=False)
         err_console.print(totals, highlight=False)
         return
-    table = Table(title=f"catalog {cat.name}")
+    table = Table(title=escape(f"catalog {cat.name}"))
     short = {"run_id": "run id", "target_speed_kmh": "km/h", "duration_s": "dur. (s)"}
     for col in df.columns:
         table.add_column(short.get(col, col), justify="right" if col in ("mu", "target_speed_kmh", "duration_s", "queries", "seed")
-                         else "left", overflow="fold")
+                         else "left", overflow="fold", no_wrap=col == "run_id")
     for row in df.itertuples(index=False):
-        table.add_row(*["" if pd.isna(v) else (f"{v:g}" if isinstance(v, float) else str(v)) for v in row])
-    console.print(table)
+        table.add_row(*[_cell("" if pd.isna(v) else (f"{v:g}" if isinstance(v, float) else v)) for v in row])
+    show_table(table)
     console.print(totals, highlight=False)
 
 

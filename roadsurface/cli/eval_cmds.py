@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import EXIT_FAILED, console, err_console, fail, user_errors
+from ._common import EXIT_FAILED, err_console, fail, say, show_table, user_errors
 
 
 def _command_line() -> str:
@@ -36,18 +36,19 @@ def _ints(text: str | None, what: str) -> list[int] | None:
 def _summary_table(doc: dict) -> None:  # type: ignore[type-arg]
     from rich.table import Table
 
-    from ..evaluation.report import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label
+    from ..evaluation.formatting import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label
 
+    cols = ("model", "accuracy", "without BIT/A&B", "training", "storage", "predict / query", "batched")
     t = Table(title="Table 5.10: ours (thesis)")
-    for col in ("model", "accuracy", "without BIT/A&B", "training", "storage", "predict / query", "batched"):
-        t.add_column(col)
+    for col in cols:
+        t.add_column(col, no_wrap=True)
     for name, s in doc["summary"].items():
         th = s.get("thesis") or {}
 
         def both(ours: str, theirs: str | None) -> str:
             return ours + (f" ({theirs})" if theirs else "")
 
-        t.add_row(
+        row = (
             model_label(name, doc["models"][name]),
             both(fmt_pct(s["accuracy"]), fmt_pct(th.get("accuracy")) if th else None),
             both(fmt_pct(s["accuracy_excluding"]), fmt_pct(th.get("accuracy_excluding")) if th else None),
@@ -56,7 +57,8 @@ def _summary_table(doc: dict) -> None:  # type: ignore[type-arg]
             both(fmt_seconds(s["mean_predict_seconds"]), fmt_seconds(th.get("mean_predict_seconds")) if th else None),
             fmt_seconds(s["mean_predict_seconds_batched"]),
         )
-    console.print(t)
+        t.add_row(*row)
+    show_table(t)
 
 
 def register(app: typer.Typer) -> None:
@@ -66,7 +68,8 @@ def register(app: typer.Typer) -> None:
     def reproduce_cmd(
         out: Path = typer.Option(..., "--out", "-o", help="Folder for results.json, report.md, figures/ and models/."),
         preset: str = typer.Option("fast", help="LSTM training: 'fast' (early stopping, ~minutes) or 'thesis' (100 epochs, batch 15)."),
-        quick: bool = typer.Option(False, "--quick", help="Smoke run: 2 train/validation runs per surface and maneuver, all 12 test runs, a small LSTM for 2 epochs, a small NW grid (<= 3 min)."),
+        quick: bool = typer.Option(False, "--quick", help="Smoke run: 1 train/validation run per surface and maneuver (the middle speed, cut to 8 s), "
+                                   "the 2 shortest test runs per surface (6 of the 12), a small LSTM (32-16) for 2 epochs."),
         catalog: str = typer.Option("thesis", help="'thesis' (Tables 5.3-5.5) or a catalog CSV/TOML file."),
         seed: int = typer.Option(0, help="Added to every run's simulation seed; seeds the train/validation split and the LSTM."),
         normalisation: str = typer.Option("zscore", help="'zscore' (default: classifies best, docs/reproduce.md), 'thesis' (eq. 5.1 as printed) or 'minmax'; fitted on the training runs only."),
@@ -92,7 +95,8 @@ def register(app: typer.Typer) -> None:
 
         Example: roadsurface reproduce --out results/fast
         """
-        from ..evaluation.pipeline import PipelineError, ReproduceOptions, reproduce
+        from ..evaluation.scoring import PipelineError
+        from ..workflows.reproduce import ReproduceOptions, reproduce
 
         opts = ReproduceOptions(
             out=out, preset=preset, quick=quick, catalog=catalog, seed=seed, normalisation=normalisation,
@@ -107,8 +111,7 @@ def register(app: typer.Typer) -> None:
         except PipelineError as exc:
             fail(str(exc), EXIT_FAILED)
         _summary_table(doc)
-        console.print(f"report: {out / 'report.md'}  results: {out / 'results.json'}  "
-                      f"total {doc['timings']['total']:.0f} s")
+        say(f"report: {out / 'report.md'}  results: {out / 'results.json'}  total {doc['timings']['total']:.0f} s")
 
     @app.command("train")
     def train_cmd(
@@ -118,6 +121,12 @@ def register(app: typer.Typer) -> None:
         preset: str = typer.Option("fast", help="LSTM training preset: 'fast' or 'thesis'."),
         epochs: int | None = typer.Option(None, help="Override the LSTM preset's epochs."),
         hidden_sizes: str | None = typer.Option(None, help="LSTM layer sizes, comma-separated (default 130,30,125,115)."),
+        params: Path | None = typer.Option(None, "--params", help="LSTM parameters from a JSON file, e.g. the "
+                                           "best_params.json of `roadsurface tune` (flags given here win)."),
+        dropout: float | None = typer.Option(None, help="LSTM dropout (default 0.5)."),
+        l1: float | None = typer.Option(None, "--l1", help="LSTM L1 weight penalty (default 1e-4)."),
+        cell_activation: str | None = typer.Option(None, "--cell-activation", help="LSTM cell activation: relu (the thesis's, default) or tanh."),
+        batch_size: int | None = typer.Option(None, "--batch-size", min=1, help="LSTM batch size (default: the preset's)."),
         bandwidth: float = typer.Option(0.505, help="Nadaraya-Watson sigma (Sec. 5.3)."),
         neighbors: int = typer.Option(10, help="Nadaraya-Watson K (Algorithm 4)."),
         tune: bool = typer.Option(False, "--tune", help="Nadaraya-Watson: choose sigma and K on the validation runs."),
@@ -126,7 +135,7 @@ def register(app: typer.Typer) -> None:
                                     "(literal Algorithm 4, slow), or the approximate 'hnsw'. Exact ones give "
                                     "identical predictions (docs/nw.md)."),
         seed: int = typer.Option(0, help="Seed of the train/validation split and the LSTM."),
-        normalisation: str = typer.Option("zscore", help="'zscore' (default), 'thesis' (eq. 5.1 as printed) or 'minmax'; fitted on the training runs."),
+        normalisation: str | None = typer.Option(None, help="'zscore' (default), 'thesis' (eq. 5.1 as printed) or 'minmax'; fitted on the training runs (a --params file may set it)."),
         window: int = typer.Option(10, help="Samples per window."),
         val_fraction: float = typer.Option(0.1, help="Share of runs held out for validation (by run)."),
         force: bool = typer.Option(False, "--force", help="Overwrite an existing model folder."),
@@ -138,28 +147,48 @@ def register(app: typer.Typer) -> None:
         with no split are split 90/10 by run. Training time is recorded in the
         model folder for `roadsurface evaluate`.
 
-        Example: roadsurface train --model nw --runs runs/ --out models/nw
-        """
-        from ..evaluation.pipeline import PipelineError, train
+        --force replaces only an earlier model folder (one holding model.json),
+        once the new model is complete; never another folder, nor the runs.
 
+        \b
+        Examples:
+          roadsurface train --model nw --runs runs/ --out models/nw
+          roadsurface train --model lstm --runs runs/ --out models/lstm --params tune/best_params.json
+        """
+        from ..evaluation.scoring import PipelineError
+        from ..workflows.fitting import DEFAULT_NORMALISATION
+        from ..workflows.train import read_params_file, train
+
+        lstm_params: dict[str, object] = {}
+        if params is not None:
+            with user_errors():
+                lstm_params = read_params_file(params)
+        flags = {"dropout": dropout, "l1": l1, "cell_activation": cell_activation, "batch_size": batch_size,
+                 "hidden_sizes": _ints(hidden_sizes, "--hidden-sizes"), "epochs": epochs}
+        lstm_params.update({k: v for k, v in flags.items() if v is not None})
+        norm = normalisation or str(lstm_params.pop("normalisation", DEFAULT_NORMALISATION))
+        lstm_params.pop("normalisation", None)
+        if model != "lstm" and lstm_params:
+            fail(f"--model {model}: LSTM options given ({', '.join(sorted(lstm_params))}); they apply to --model lstm")
         try:
             with user_errors():
                 rec = train(
-                    model, runs, out, preset=preset, epochs=epochs, seed=seed, normalisation=normalisation,
+                    model, runs, out, preset=preset, seed=seed, normalisation=norm,
                     window=window, val_fraction=val_fraction, bandwidth=bandwidth, n_neighbors=neighbors,
-                    tune=tune, hidden_sizes=_ints(hidden_sizes, "--hidden-sizes"), backend=backend, force=force,
+                    tune=tune, lstm_params=lstm_params, backend=backend, force=force,
                     progress=progress, console=err_console,
                 )
         except PipelineError as exc:
             fail(str(exc), EXIT_FAILED)
-        console.print(f"saved {out} ({rec['storage_bytes']} bytes, fit {rec['train_seconds']:.2f} s)")
+        say(f"saved {out} ({rec['storage_bytes']} bytes, fit {rec['train_seconds']:.2f} s)")
 
     @app.command("evaluate")
     def evaluate_cmd(
         model: Path = typer.Option(..., "--model", "-m", help="A saved model folder (from `train` or `reproduce`)."),
         runs: Path = typer.Option(..., "--runs", help="Run folder (or one .parquet): simulated or imported logs with surface or mu."),
         out: Path = typer.Option(..., "--out", "-o", help="Folder for results.json, predictions.npz, report.md, figures/."),
-        split: str = typer.Option("auto", help="Runs to evaluate: 'auto' (the 'test' runs if any, else all), 'all', or a split name."),
+        split: str = typer.Option("auto", help="Runs to evaluate: 'auto' (the 'test' runs; if none, the runs the model was not trained on), 'all', or a split name."),
+        allow_train_runs: bool = typer.Option(False, "--allow-train-runs", help="Score runs the model was trained or validated on (refused otherwise: it overstates accuracy)."),
         name: str | None = typer.Option(None, help="Model name in the results (default: from the model folder)."),
         latency_sample: int | None = typer.Option(None, help="Time the single-query path on this many queries (default: all)."),
         measurement_plots: bool = typer.Option(True, "--measurement-plots/--no-measurement-plots", help="Draw each run's 15 channels (Appendix B) in the report."),
@@ -169,20 +198,24 @@ def register(app: typer.Typer) -> None:
         """Evaluate a saved model on runs: accuracy per run, confusion matrix, timings, report.
 
         Runs that match a thesis test run (surface, maneuver, target speed) are
-        shown beside the thesis's figures.
+        shown beside the thesis's figures. Runs must have the sample period the
+        model was trained on; runs it was trained on are refused. OUT is
+        written whole once complete; --force replaces an earlier result folder.
 
         Example: roadsurface evaluate --model out/models/lstm --runs my_logs/ --out eval/
         """
-        from ..evaluation.pipeline import PipelineError, evaluate
+        from ..evaluation.scoring import PipelineError
+        from ..workflows.evaluate import evaluate
 
         try:
             with user_errors():
                 doc = evaluate(
                     model, runs, out, split=None if split == "all" else split, name=name,
-                    latency_sample=latency_sample, force=force, progress=progress, console=err_console,
-                    command=_command_line(), measurement_plots=measurement_plots,
+                    latency_sample=latency_sample, allow_train_runs=allow_train_runs, force=force,
+                    progress=progress, console=err_console, command=_command_line(),
+                    measurement_plots=measurement_plots,
                 )
         except PipelineError as exc:
             fail(str(exc), EXIT_FAILED)
         _summary_table(doc)
-        console.print(f"report: {out / 'report.md'}")
+        say(f"report: {out / 'report.md'}")

@@ -8,7 +8,7 @@ from typing import Any
 
 import typer
 
-from ._common import EXIT_FAILED, EXIT_USAGE, console, fail, user_errors
+from ._common import EXIT_FAILED, EXIT_USAGE, console, fail, say, user_errors
 
 
 class ExportFormat(StrEnum):
@@ -52,7 +52,7 @@ def tune_cmd(
     min_epochs: int = typer.Option(1, "--min-epochs", min=1, help="Hyperband's min resource in epochs."),
     batch_size: int = typer.Option(256, "--batch-size", min=1, help="Batch size during the search."),
     activation: Activation = typer.Option(Activation.relu, "--activation", help="LSTM cell activation (relu = the thesis's)."),
-    normalisation: Normalisation = typer.Option(Normalisation.thesis, "--normalisation", help="Channel normalisation, fitted on the training runs (eq. 5.1 = thesis)."),
+    normalisation: Normalisation = typer.Option(Normalisation.zscore, "--normalisation", help="Channel normalisation, fitted on the training runs: zscore (the default of train and reproduce too), thesis (eq. 5.1) or minmax."),
     val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of trainval runs held out for validation (by run)."),
     split_seed: int = typer.Option(0, "--split-seed", help="Seed of the run-wise train/validation split."),
     seed: int | None = typer.Option(None, "--seed", help="Sampler seed; give each worker its own (default random)."),
@@ -70,23 +70,26 @@ def tune_cmd(
       roadsurface tune --runs runs/ --out tune/ --storage sqlite:///$PWD/tune/study.db --seed 2 &
 
     Writes best_params.json (LSTMClassifier arguments and the study's tally),
-    trials.csv and tuning_history.png in --out.
+    trials.csv and tuning_history.png in --out; train the chosen network with
+
+      roadsurface train --model lstm --runs runs/ --out models/lstm --params tune/best_params.json
     """
     import optuna
 
-    from .._io import read_json, write_json, write_text
-    from ..data.runs import read_runs
+    from .._io import check_output_dir, read_json, write_json, write_text
+    from ..data.run_folders import read_runs
     from ..data.windows import protocol_datasets
     from ..models.hyperband import best_params, default_storage, make_study, tune
 
-    out.mkdir(parents=True, exist_ok=True)
+    with user_errors():
+        check_output_dir(out, force=True, marker=None, inputs=(runs,))
     best_path = out / BEST_FILE
     if best_path.exists() and not force:
         with user_errors():
             previous = read_json(best_path)
         if previous.get("study") != study:
             fail(f"{best_path} holds study {previous.get('study')!r}, not {study!r}; pass --force to overwrite it")
-    url = storage or default_storage(out)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     with user_errors():
         run_set = read_runs(runs)
         data = protocol_datasets(run_set, method=normalisation.value, val_fraction=val_fraction, seed=split_seed)
@@ -94,12 +97,12 @@ def tune_cmd(
             fail(f"{runs}: no training windows (runs shorter than 10 samples?)")
         if len(data.val) == 0:
             fail(f"{runs}: no validation windows; add runs or raise --val-fraction")
+        url = storage or default_storage(out)
         make_study(url, study, min_epochs, max_epochs, seed=seed)
-    console.print(
-        f"study [bold]{study}[/] at {url}: {len(data.train)} training / {len(data.val)} validation windows "
+    say(
+        f"study {study} at {url}: {len(data.train)} training / {len(data.val)} validation windows "
         f"from {len(data.train_ids)} / {len(data.val_ids)} runs"
     )
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         result = tune(
             data.train.X, data.train.surface, data.val.X, data.val.surface, url, study,
@@ -124,7 +127,7 @@ def tune_cmd(
         f"hidden_sizes={best['hidden_sizes']} dropout={best['dropout']} l1={best['l1']:g}; "
         f"{t['complete']} complete, {t['pruned']} pruned, {t['failed']} failed"
     )
-    console.print(f"wrote {best_path}, {out / TRIALS_FILE}, {out / FIGURE_FILE}")
+    say(f"wrote {best_path}, {out / TRIALS_FILE}, {out / FIGURE_FILE}")
 
 
 def _plot_history(study: Any, path: Path) -> None:
@@ -179,11 +182,13 @@ def export_cmd(
     """
     import numpy as np
 
+    from .._io import check_output_file
     from ..models import load_model
-    from ..models.lstm import LSTMClassifier, LSTMRegressor
+    from ..models.neural import LSTMClassifier, LSTMRegressor
     from ..models.onnx_export import INPUT_NAME, export_onnx, onnx_session
 
     with user_errors():
+        check_output_file(out, force)
         est = load_model(model)
     if not isinstance(est, LSTMClassifier | LSTMRegressor):
         fail(f"{model}: a {type(est).__name__} cannot be exported to ONNX (only the LSTM models)", EXIT_USAGE)
@@ -199,7 +204,7 @@ def export_cmd(
         if err > 1e-5:
             fail(f"{path}: ONNX Runtime differs from PyTorch by {err:.2e} (> 1e-5)", EXIT_FAILED)
         console.print(f"checked in ONNX Runtime: max difference {err:.1e}")
-    console.print(f"wrote {path} ({size / 1024:.1f} KiB)")
+    say(f"wrote {path} ({size / 1024:.1f} KiB)")
 
 
 def register(app: typer.Typer) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import console, user_errors
+from ._common import console, say, user_errors
 
 examples_app = typer.Typer(
     name="examples",
@@ -31,7 +31,7 @@ def knn_cmd(
         res = knn_example(out, force=force)
     votes = ", ".join(f"{k} {v}" for k, v in res["votes"].items())
     console.print(f"query {tuple(res['query'])}, K = {res['k']}: [bold]{res['prediction']}[/] ({votes})")
-    console.print(f"wrote {out / res['figure']} and {out / 'knn_example.json'}")
+    say(f"wrote {out / res['figure']} and {out / 'knn_example.json'}")
 
 
 @examples_app.command("nw-parabola")

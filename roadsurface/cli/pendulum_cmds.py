@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tempfile
 from enum import StrEnum
 from pathlib import Path
 
@@ -16,7 +15,7 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 
-from ._common import EXIT_FAILED, console, fail, user_errors
+from ._common import EXIT_FAILED, console, fail, say, user_errors
 
 
 class ThresholdReading(StrEnum):
@@ -58,27 +57,24 @@ def pendulum_cmd(
 
     Example: ``roadsurface pendulum --quick --out results/pendulum``
     """
-    from .._io import OutputExistsError, check_writable
+    from .._io import atomic_dir, check_output_dir
     from ..pendulum.datasets import DataConfig
     from ..pendulum.dynamics import SimulationError
     from ..pendulum.report import RESULTS_FILE, write_outputs
     from ..pendulum.study import StudyConfig, run_study
 
     with user_errors():
-        try:
-            check_writable(out / RESULTS_FILE, force)
-        except OutputExistsError as exc:
-            fail(str(exc))
+        check_output_dir(out, force, RESULTS_FILE)
         base = StudyConfig.quick_config() if quick else StudyConfig()
         config = StudyConfig(
             data=DataConfig(seed=seed), lstm_epochs=epochs or base.lstm_epochs,
             nw_reading=nw_reading.value, torch_threads=threads, quick=quick,
         )
-    out.mkdir(parents=True, exist_ok=True)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     try:
+        # everything is written into a staging folder that replaces OUT only when complete
         with Progress(*columns, console=console, transient=False) as bar, \
-                tempfile.TemporaryDirectory(prefix=".pendulum-", dir=out) as tmp:
+                atomic_dir(out, force=force, marker=RESULTS_FILE) as stage:
             tasks: dict[str, TaskID] = {}
 
             def progress(stage: str, done: int, total: int) -> None:
@@ -86,9 +82,9 @@ def pendulum_cmd(
                     tasks[stage] = bar.add_task(STAGES.get(stage, stage), total=total)
                 bar.update(tasks[stage], completed=done, total=total)
 
-            result = run_study(config, Path(tmp) / "models", progress=progress)
+            result = run_study(config, stage / "models", progress=progress)
             with user_errors():
-                res = write_outputs(result, out, force=force, command=_command_line(
+                res = write_outputs(result, stage, force=True, command=_command_line(
                     out, quick, force, epochs, nw_reading.value, seed, threads))
     except SimulationError as exc:
         fail(f"simulation failed: {exc}", EXIT_FAILED)
@@ -100,7 +96,7 @@ def pendulum_cmd(
             f"  {name:28s} {r['rmse']:.3f}  (train {r['train_seconds']:.2f} s, "
             f"{r['storage_bytes'] / 1000:.1f} KB, {r['mean_predict_seconds'] * 1e3:.3f} ms/query{extra})"
         )
-    console.print(f"Wrote {out / RESULTS_FILE} and {out / 'report.md'}")
+    say(f"Wrote {out / RESULTS_FILE} and {out / 'report.md'}")
 
 
 def _command_line(

@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
-from ._common import EXIT_FAILED, console, err_console, fail, user_errors
+from ._common import EXIT_FAILED, err_console, fail, say, user_errors
 
 
 def simulate(
@@ -28,48 +29,54 @@ def simulate(
     Each row's maneuver (Appendix A) is driven on a road of the row's mu by the
     closed-loop driver; the runs are written in the project run format with the
     channels of Table 5.1 in thesis units. Runs that go unstable are reported
-    with their state and left out; the others are still written (exit code 3).
+    with their state and left out; the others are still written (exit code 1).
 
     Example: roadsurface simulate --catalog thesis --split test --out runs/test
     """
+    from .._io import check_output_dir
     from ..data.catalog import Catalog
-    from ..data.runs import run_path, write_runs
+    from ..data.run_folders import check_runs_writable, write_runs
     from ..simulator import load_vehicle, simulate_catalog
 
     with user_errors():
+        check_output_dir(out, force, marker=None)
         cat = Catalog.load(catalog).filter(split=split, only=list(only) if only else None)
         if len(cat) == 0:
             fail(f"catalog {catalog}: no rows match --split {split}")
         veh = load_vehicle(vehicle) if vehicle is not None else None
-        if not force:
-            clash = [s.run_id for s in cat if run_path(out, s.run_id).exists()]
-            if clash:
-                fail(f"{len(clash)} run(s) exist in {out} (first: {clash[0]}); pass --force to overwrite")
+        check_runs_writable(out, [s.run_id for s in cat], force)  # before the simulation
     result = simulate_catalog(cat, jobs=jobs, progress=True, noise=noise or None, vehicle=veh)
     with user_errors():
         write_runs(result.runs, out, force=force)
-    console.print(
+    say(
         f"wrote {len(result.runs)} run(s) to {out} "
         f"({result.simulated_time_s:.0f} s simulated in {result.wall_time_s:.1f} s, "
         f"{result.realtime_factor:.1f}x real time)"
     )
     if result.failures:
         for run_id, msg in result.failures.items():
-            err_console.print(f"[bold red]failed:[/] {run_id}: {msg}", highlight=False)
+            err_console.print(f"[bold red]failed:[/] {escape(f'{run_id}: {msg}')}", highlight=False)
         raise typer.Exit(EXIT_FAILED)
 
 
 def plot_run_cmd(
     run: Path = typer.Argument(..., help="A run file (.parquet) or a folder holding exactly one run."),
-    out: Path = typer.Option(..., "--out", help="PNG file to write."),
+    out: Path = typer.Option(..., "--out", help="Figure file to write: .png, .pdf or .svg."),
     run_id: str | None = typer.Option(None, "--run-id", help="Which run, when RUN is a folder of several."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing PNG."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing figure file."),
 ) -> None:
-    """Draw the Appendix B figure of a run: all 15 channels against time, with units."""
+    """Draw the Appendix B figure of a run: all 15 channels against time, with units.
+
+    The format follows the file name: .png, .pdf or .svg.
+
+    Example: roadsurface plot-run runs/test_dry_s_turn_clothoids_095.parquet --out run.png
+    """
+    from .._io import check_output_file
     from ..data.plots import plot_run
-    from ..data.runs import read_runs
+    from ..data.run_folders import read_runs
 
     with user_errors():
+        check_output_file(out, force)
         runs = read_runs(run)
         if run_id is not None:
             chosen = runs.get(run_id)
@@ -78,7 +85,7 @@ def plot_run_cmd(
         else:
             fail(f"{run} holds {len(runs)} runs; choose one with --run-id")
         plot_run(chosen, out, force=force)
-    console.print(f"wrote {out}")
+    say(f"wrote {out}")
 
 
 def register(app: typer.Typer) -> None:

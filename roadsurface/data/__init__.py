@@ -9,16 +9,9 @@ and validation of CarSim exports and logs, the thesis catalog (Tables
 
 from .catalog import MANEUVERS, Catalog, CatalogError, Scenario
 from .channels import CHANNEL_NAMES, CHANNELS, N_CHANNELS, from_si, to_si
-from .runs import (
-    Run,
-    RunFormatError,
-    RunMetadata,
-    RunSet,
-    read_run,
-    read_runs,
-    write_run,
-    write_runs,
-)
+from .run_folders import RunSet, read_runs, write_runs
+from .run_metadata import RunFormatError, RunMetadata
+from .runs import Run, read_run, write_run
 from .surfaces import N_SURFACES, NOMINAL_MU, SURFACE_NAMES, MuToSurface, Surface, one_hot
 
 __all__ = [

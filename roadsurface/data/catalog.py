@@ -68,7 +68,22 @@ SAMPLE_PERIOD_S = 0.1
 
 
 class CatalogError(ValueError):
-    """A catalog row is invalid; the message names the source, row and column."""
+    """A catalog row is invalid; the message names the source, row and column.
+
+    ``problems`` lists one message per bad row (or duplicated run id); the
+    message itself is the single problem, or a count followed by all of them.
+    """
+
+    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.problems: list[str] = list(problems) if problems else [message]
+
+    @classmethod
+    def of(cls, name: str, problems: list[str]) -> CatalogError:
+        """One error for all ``problems`` of catalog ``name``."""
+        if len(problems) == 1:
+            return cls(problems[0])
+        return cls(f"{len(problems)} problems in catalog {name}: " + "; ".join(problems), problems)
 
 
 @dataclass(frozen=True)
@@ -200,10 +215,15 @@ class Catalog:
     def __init__(self, scenarios: list[Scenario], name: str = "catalog") -> None:
         ids = [s.run_id for s in scenarios]
         seen: set[str] = set()
+        twice: list[str] = []
         for i in ids:
-            if i in seen:
-                raise CatalogError(f"{name}: run id {i!r} appears twice")
+            if i in seen and i not in twice:
+                twice.append(i)
             seen.add(i)
+        if twice:
+            raise CatalogError.of(name, [f"{name}: run id {i!r} appears "
+                                           f"{'twice' if ids.count(i) == 2 else f'{ids.count(i)} times'}"
+                                           for i in twice])
         self.scenarios = scenarios
         self.name = name
 
@@ -236,7 +256,19 @@ class Catalog:
     ) -> Catalog:
         """Validate rows given as dictionaries."""
         lk = lookup or MuToSurface()
-        return cls([_scenario(r, i, f"{name}, row {i + 1}", lk) for i, r in enumerate(records)], name)
+        scenarios: list[Scenario] = []
+        problems: list[str] = []
+        for i, r in enumerate(records):
+            if not isinstance(r, dict):
+                problems.append(f"{name}, row {i + 1}: not a table of column values")
+                continue
+            try:
+                scenarios.append(_scenario(r, i, f"{name}, row {i + 1}", lk))
+            except CatalogError as exc:
+                problems.append(str(exc))
+        if problems:
+            raise CatalogError.of(name, problems)
+        return cls(scenarios, name)
 
     @classmethod
     def read(cls, path: str | Path) -> Catalog:

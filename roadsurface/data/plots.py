@@ -46,12 +46,26 @@ def run_figure(run: Run) -> Figure:
     return fig
 
 
+FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf", "svg")
+"""File formats of :func:`plot_run`, chosen by the file name's suffix."""
+
+
+def figure_format(path: str | Path) -> str:
+    """The figure format named by ``path``'s suffix; a ``ValueError`` for any other suffix."""
+    fmt = Path(path).suffix.lower().lstrip(".")
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"{path}: unknown figure format {Path(path).suffix or '(no suffix)'}; "
+                         f"name the file .{', .'.join(FIGURE_FORMATS)}")
+    return fmt
+
+
 def plot_run(run: Run, path: str | Path, force: bool = False, dpi: int = 90) -> Path:
-    """Write the Appendix B figure of ``run`` to a PNG file (atomic)."""
+    """Write the Appendix B figure of ``run`` (atomic), as PNG, PDF or SVG by the file's suffix."""
+    fmt = figure_format(path)
     fig = run_figure(run)
     try:
         with atomic_path(path, force=force) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
+            fig.savefig(tmp, dpi=dpi, format=fmt)
     finally:
         plt.close(fig)
     return Path(path)

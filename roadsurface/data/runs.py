@@ -1,4 +1,4 @@
-"""The run format: one fixed-rate time series per Parquet file, plus a folder manifest.
+"""The run format: a :class:`Run` and its single Parquet file.
 
 A *run* is what one simulation or one test drive produced:
 
@@ -6,23 +6,23 @@ A *run* is what one simulation or one test drive produced:
   the 15 channels of Table 5.1 in thesis units (see :mod:`.channels`), and
   optional extra channels such as ground truth ``mu`` and ``surface``
   (integer label, Table 5.2 order), ``throttle``, ``brake``, ``x``, ``y``;
-* :class:`RunMetadata`: run id, source, maneuver, target speed, surface or mu,
-  vehicle, sample period, software version.
+* :class:`~roadsurface.data.run_metadata.RunMetadata`: run id, source,
+  maneuver, target speed, surface or mu, vehicle, sample period, software
+  version.
 
 On disk a run is ``<run_id>.parquet``; the metadata is JSON in the Parquet
-schema metadata under the key ``roadsurface``. A folder of runs has a
-``manifest.json`` listing every run with its metadata, so a folder is read as
-a :class:`RunSet` without opening every file. Every write is atomic and an
-existing file is never replaced without ``force``.
+schema metadata under the key ``roadsurface``. Every write is atomic and an
+existing file is never replaced without ``force``. Folders of runs and their
+``manifest.json`` are :mod:`~roadsurface.data.run_folders` and
+:mod:`~roadsurface.data.manifest`; :func:`read_run` checks a file against the
+checksum that the manifest beside it records.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
-import math
-import re
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,91 +32,13 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .. import __version__
-from .._io import OutputExistsError, atomic_path, read_json, write_json
+from .._io import atomic_path
 from .channels import CHANNEL_NAMES, to_si
+from .manifest import MANIFEST_NAME, _listed_sha256
+from .run_metadata import FORMAT_VERSION, RunFormatError, RunMetadata, _flat
 from .surfaces import MuToSurface, Surface
 
 METADATA_KEY = b"roadsurface"
-MANIFEST_NAME = "manifest.json"
-FORMAT_VERSION = 1
-_RUN_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
-
-
-class RunFormatError(ValueError):
-    """A run file or folder does not follow the run format."""
-
-
-@dataclass
-class RunMetadata:
-    """Everything known about a run besides its samples.
-
-    Parameters
-    ----------
-    run_id : str
-        Unique name; letters, digits and ``_.+-``; also the file name.
-    sample_period_s : float
-        Fixed sample period of the ``time`` column.
-    source : str
-        ``"simulator"``, ``"carsim"``, ``"log"`` or another producer's name.
-    maneuver : str, optional
-        One of :data:`roadsurface.data.catalog.MANEUVERS`, when known.
-    target_speed_kmh : float, optional
-        Target speed of the maneuver.
-    surface : str, optional
-        ``"ice"``, ``"wet"`` or ``"dry"`` when the whole run is on one surface.
-    mu : float, optional
-        Road friction when constant over the run.
-    vehicle : str, optional
-        Vehicle name.
-    split : str, optional
-        ``"train"``, ``"val"``, ``"trainval"`` or ``"test"`` when assigned by a catalog.
-    seed : int, optional
-        Random seed of a simulated run.
-    software_version : str
-        Version of roadsurface that wrote the run.
-    extra : dict
-        Anything else (JSON-serialisable).
-    """
-
-    run_id: str
-    sample_period_s: float = 0.1
-    source: str = "unknown"
-    maneuver: str | None = None
-    target_speed_kmh: float | None = None
-    surface: str | None = None
-    mu: float | None = None
-    vehicle: str | None = None
-    split: str | None = None
-    seed: int | None = None
-    software_version: str = __version__
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if not _RUN_ID_RE.match(self.run_id):
-            raise RunFormatError(
-                f"run id {self.run_id!r} must start with a letter or digit and hold only "
-                "letters, digits and _.+-"
-            )
-        if not (self.sample_period_s > 0 and math.isfinite(self.sample_period_s)):
-            raise RunFormatError(f"run {self.run_id}: sample period must be > 0, got {self.sample_period_s}")
-        if self.surface is not None:
-            self.surface = Surface.parse(self.surface).label
-        if self.mu is not None and not (0.0 < float(self.mu) <= 2.0):
-            raise RunFormatError(f"run {self.run_id}: mu must lie in (0, 2], got {self.mu}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RunMetadata:
-        """Inverse of :meth:`to_dict`; unknown keys go to ``extra``."""
-        known = {f for f in cls.__dataclass_fields__}
-        kwargs = {k: v for k, v in d.items() if k in known}
-        extra = dict(kwargs.pop("extra", {}) or {})
-        extra.update({k: v for k, v in d.items() if k not in known})
-        return cls(**kwargs, extra=extra)
 
 
 @dataclass
@@ -144,9 +66,16 @@ class Run:
     data: pd.DataFrame
 
     def __post_init__(self) -> None:
-        missing = [c for c in ("time", *CHANNEL_NAMES) if c not in self.data.columns]
+        cols = self.data.columns
+        if cols.has_duplicates:
+            dup = sorted({str(c) for c in cols[cols.duplicated()]})
+            raise RunFormatError(f"run {self.meta.run_id}: duplicated columns {', '.join(dup)}")
+        missing = [c for c in ("time", *CHANNEL_NAMES) if c not in cols]
         if missing:
             raise RunFormatError(f"run {self.meta.run_id}: missing columns {', '.join(missing)}")
+        for c in ("time", *CHANNEL_NAMES):
+            if not pd.api.types.is_numeric_dtype(self.data[c].dtype):
+                raise RunFormatError(f"run {self.meta.run_id}: column {c!r} must be numeric, got dtype {self.data[c].dtype}")
 
     @property
     def run_id(self) -> str:
@@ -205,12 +134,30 @@ class Run:
         :class:`RunFormatError` naming the run when nothing is known.
         """
         if "surface" in self.data.columns:
-            return self.data["surface"].to_numpy(dtype=np.int64)
+            col = self.data["surface"]
+            try:
+                v = col.to_numpy(dtype=np.float64, na_value=np.nan)
+            except (TypeError, ValueError):
+                raise RunFormatError(f"run {self.run_id}: column 'surface' must hold labels 0, 1 or 2, "
+                                     f"got dtype {col.dtype}") from None
+            bad = np.flatnonzero(~np.isin(v, np.arange(3)))
+            if bad.size:
+                i = int(bad[0])
+                raise RunFormatError(
+                    f"run {self.run_id}: column 'surface' is {v[i]:g} at time {self.time[i]:g} s "
+                    f"(sample {i + 1}); labels must be 0, 1 or 2 (ice, wet, dry)"
+                )
+            return v.astype(np.int64)
         if self.meta.surface is not None:
             return np.full(self.n_samples, int(Surface.parse(self.meta.surface)), dtype=np.int64)
         mu = self.mu_per_sample()
-        if np.isnan(mu).any():
+        unknown = np.flatnonzero(~np.isfinite(mu))
+        if unknown.size == mu.size and mu.size:
             raise RunFormatError(f"run {self.run_id}: neither surface nor mu is known")
+        if unknown.size:
+            i = int(unknown[0])
+            raise RunFormatError(f"run {self.run_id}: column 'mu' is {mu[i]:g} at time {self.time[i]:g} s "
+                                 f"(sample {i + 1}) and the run has no surface")
         return (lookup or MuToSurface())(mu)
 
     def with_meta(self, **changes: Any) -> Run:
@@ -228,8 +175,32 @@ def run_path(folder: str | Path, run_id: str) -> Path:
     return Path(folder) / f"{run_id}.parquet"
 
 
+def _run_bytes(run: Run) -> bytes:
+    """The Parquet file of ``run``, in memory."""
+    table = pa.Table.from_pandas(run.data.reset_index(drop=True), preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[METADATA_KEY] = json.dumps({"format_version": FORMAT_VERSION, **run.meta.to_dict()}).encode()
+    table = table.replace_schema_metadata(meta)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    return bytes(sink.getvalue().to_pybytes())
+
+
+def _write_run(run: Run, path: str | Path, force: bool) -> tuple[Path, str]:
+    """Write ``run`` atomically; return the path and the SHA-256 of the bytes written."""
+    data = _run_bytes(run)
+    with atomic_path(path, force=force) as tmp:
+        tmp.write_bytes(data)
+    return Path(path), hashlib.sha256(data).hexdigest()
+
+
 def write_run(run: Run, path: str | Path, force: bool = False) -> Path:
     """Write one run to a Parquet file atomically.
+
+    To add or replace a run of a folder, use
+    :func:`~roadsurface.data.run_folders.write_runs`, which also updates the
+    folder's manifest (a file replaced behind the manifest's back no longer
+    matches its checksum and is refused on reading).
 
     Parameters
     ----------
@@ -245,168 +216,86 @@ def write_run(run: Run, path: str | Path, force: bool = False) -> Path:
     Path
         The written file.
     """
-    table = pa.Table.from_pandas(run.data.reset_index(drop=True), preserve_index=False)
-    meta = dict(table.schema.metadata or {})
-    meta[METADATA_KEY] = json.dumps({"format_version": FORMAT_VERSION, **run.meta.to_dict()}).encode()
-    table = table.replace_schema_metadata(meta)
-    with atomic_path(path, force=force) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
-    return Path(path)
+    return _write_run(run, path, force)[0]
+
+
+def _metadata_from_schema(schema: pa.Schema, p: Path) -> RunMetadata:
+    raw = (schema.metadata or {}).get(METADATA_KEY)
+    if raw is None:
+        raise RunFormatError(f"{p}: Parquet file has no roadsurface metadata")
+    try:
+        d = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise RunFormatError(f"{p}: run metadata is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, over-long numbers, deep nesting
+        raise RunFormatError(f"{p}: run metadata is not valid JSON ({_flat(exc)})") from None
+    return RunMetadata.from_dict(d, where=str(p))
 
 
 def read_run_metadata(path: str | Path) -> RunMetadata:
-    """Read only the metadata of a run file."""
+    """Read only the metadata of a run file (errors name the file, the key and the value)."""
     p = Path(path)
     try:
         schema = pq.read_schema(p)
     except FileNotFoundError:
         raise FileNotFoundError(f"{p}: no such run file") from None
-    except (pa.ArrowInvalid, OSError) as exc:
-        raise RunFormatError(f"{p}: not a Parquet run file ({exc})") from None
-    raw = (schema.metadata or {}).get(METADATA_KEY)
-    if raw is None:
-        raise RunFormatError(f"{p}: Parquet file has no roadsurface metadata")
-    d = json.loads(raw)
-    d.pop("format_version", None)
-    return RunMetadata.from_dict(d)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise RunFormatError(f"{p}: not a Parquet run file ({_flat(exc)})") from None
+    return _metadata_from_schema(schema, p)
 
 
-def read_run(path: str | Path) -> Run:
-    """Read a run file written by :func:`write_run`."""
-    p = Path(path)
-    meta = read_run_metadata(p)
-    df = pq.read_table(p).to_pandas()
+def _read_bytes(p: Path) -> bytes:
+    try:
+        return p.read_bytes()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: no such run file") from None
+    except IsADirectoryError:
+        raise RunFormatError(f"{p}: is a folder, not a run file") from None
+
+
+def _check_sha256(data: bytes, p: Path, expected: str) -> str:
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != expected.lower():
+        raise RunFormatError(
+            f"{p}: changed since the manifest was written: checksum sha256 {actual[:16]}... differs from "
+            f"{expected[:16]}... in {p.parent / MANIFEST_NAME}; restore the file, or write the run again "
+            "(import/simulate with --force, or write_runs(..., force=True))"
+        )
+    return actual
+
+
+def _parse_run(data: bytes, p: Path) -> Run:
+    """A run from the bytes of its Parquet file ``p`` (errors name ``p``)."""
+    try:
+        pf = pq.ParquetFile(pa.BufferReader(data))
+        schema = pf.schema_arrow
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise RunFormatError(f"{p}: not a Parquet run file ({_flat(exc)})") from None
+    meta = _metadata_from_schema(schema, p)
+    try:
+        df = pf.read().to_pandas()
+    except (pa.ArrowException, OSError, ValueError, TypeError) as exc:
+        raise RunFormatError(f"{p}: cannot read the samples ({_flat(exc)})") from None
     try:
         return Run(meta, df)
     except RunFormatError as exc:
         raise RunFormatError(f"{p}: {exc}") from None
 
 
-def _manifest_entry(run: Run) -> dict[str, Any]:
-    return {
-        "file": f"{run.run_id}.parquet",
-        "n_samples": run.n_samples,
-        "duration_s": run.duration_s,
-        **run.meta.to_dict(),
-    }
+def _read_run_file(p: Path, sha256: str | None) -> Run:
+    """Read ``p`` once; check its bytes against ``sha256`` when given."""
+    data = _read_bytes(p)
+    if sha256 is not None:
+        _check_sha256(data, p, sha256)
+    return _parse_run(data, p)
 
 
-def read_manifest(folder: str | Path) -> list[dict[str, Any]]:
-    """Entries of a folder's manifest (empty if there is none)."""
-    path = Path(folder) / MANIFEST_NAME
-    if not path.exists():
-        return []
-    doc = read_json(path)
-    if not isinstance(doc, dict) or not isinstance(doc.get("runs"), list):
-        raise RunFormatError(f"{path}: manifest must be an object with a 'runs' list")
-    return list(doc["runs"])
+def read_run(path: str | Path) -> Run:
+    """Read a run file written by :func:`write_run`.
 
-
-def _write_manifest(folder: Path, entries: list[dict[str, Any]]) -> None:
-    entries = sorted(entries, key=lambda e: e["run_id"])
-    write_json(
-        folder / MANIFEST_NAME,
-        {"format_version": FORMAT_VERSION, "software_version": __version__, "runs": entries},
-        force=True,
-    )
-
-
-def write_runs(runs: Iterable[Run], folder: str | Path, force: bool = False) -> list[Path]:
-    """Write runs into ``folder`` and add them to its manifest.
-
-    All destinations are checked before anything is written, so a refused
-    overwrite writes nothing. Each file is written atomically; the manifest
-    is rewritten atomically after the runs.
+    When the file lies in a folder whose manifest records its ``sha256``, its
+    bytes are checked against it (:class:`RunFormatError` "changed since the
+    manifest was written" on a mismatch).
     """
-    out = Path(folder)
-    runs = list(runs)
-    ids = [r.run_id for r in runs]
-    dup = sorted({i for i in ids if ids.count(i) > 1})
-    if dup:
-        raise RunFormatError(f"duplicate run ids: {', '.join(dup)}")
-    if not force:
-        clash = [run_path(out, i) for i in ids if run_path(out, i).exists()]
-        if clash:
-            raise OutputExistsError(
-                f"{len(clash)} run file(s) exist in {out} (first: {clash[0].name}); "
-                "pass --force (force=True) to overwrite"
-            )
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [write_run(r, run_path(out, r.run_id), force=force) for r in runs]
-    entries = {e["run_id"]: e for e in read_manifest(out)}
-    entries.update({r.run_id: _manifest_entry(r) for r in runs})
-    _write_manifest(out, list(entries.values()))
-    return paths
-
-
-class RunSet(Sequence[Run]):
-    """An ordered collection of runs, usually a folder read with :func:`read_runs`."""
-
-    def __init__(self, runs: Iterable[Run], root: Path | None = None) -> None:
-        self._runs = list(runs)
-        self.root = root
-        ids = [r.run_id for r in self._runs]
-        if len(set(ids)) != len(ids):
-            raise RunFormatError("a run set cannot hold two runs with the same id")
-        self._by_id = {r.run_id: r for r in self._runs}
-
-    def __len__(self) -> int:
-        return len(self._runs)
-
-    def __getitem__(self, i: int) -> Run:  # type: ignore[override]
-        return self._runs[i]
-
-    def __iter__(self) -> Iterator[Run]:
-        return iter(self._runs)
-
-    @property
-    def run_ids(self) -> list[str]:
-        """Run ids in order."""
-        return [r.run_id for r in self._runs]
-
-    def get(self, run_id: str) -> Run:
-        """The run called ``run_id``."""
-        try:
-            return self._by_id[run_id]
-        except KeyError:
-            raise KeyError(f"no run {run_id!r} in this run set") from None
-
-    def filter(self, split: str | None = None, ids: Iterable[str] | None = None) -> RunSet:
-        """Runs of a split (``"train"`` also matches ``"trainval"``) and/or with given ids."""
-        keep = self._runs
-        if split is not None:
-            keep = [r for r in keep if r.meta.split == split or (split == "trainval" and r.meta.split in ("train", "val"))]
-        if ids is not None:
-            wanted = set(ids)
-            keep = [r for r in keep if r.run_id in wanted]
-        return RunSet(keep, self.root)
-
-    @property
-    def n_samples(self) -> int:
-        """Total samples over all runs."""
-        return sum(r.n_samples for r in self._runs)
-
-
-def read_runs(folder: str | Path) -> RunSet:
-    """Read every run of a folder (by its manifest, else every ``*.parquet``).
-
-    A single ``.parquet`` file is read as a one-run set.
-    """
-    root = Path(folder)
-    if root.is_file():
-        return RunSet([read_run(root)], root.parent)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such run folder or file")
-    entries = read_manifest(root)
-    if entries:
-        files = []
-        for e in entries:
-            f = root / e["file"]
-            if not f.exists():
-                raise RunFormatError(f"{root / MANIFEST_NAME}: lists {e['file']}, which is missing")
-            files.append(f)
-    else:
-        files = sorted(root.glob("*.parquet"))
-    if not files:
-        raise RunFormatError(f"{root}: holds no runs (no manifest.json and no *.parquet)")
-    return RunSet([read_run(f) for f in files], root)
+    p = Path(path)
+    return _read_run_file(p, _listed_sha256(p))

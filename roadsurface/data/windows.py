@@ -22,11 +22,20 @@
   windows without that copy.
 * :func:`split_runs` - train / validation split **by run** (90 / 10 by
   default, seeded), so no run has windows on both sides; the test set is the
-  catalog's ``test`` split (:func:`protocol_datasets`).
+  catalog's ``test`` split (:func:`protocol_datasets`). At most
+  ``ceil(val_fraction * n)`` of ``n`` runs go to validation, at least one when
+  ``val_fraction > 0`` (the caller asked for a validation set), and every
+  surface keeps a training run: with 6 runs, 2 per surface, and 0.1 that is 1
+  validation run, not one per surface (see :func:`split_runs` for the rule).
+
+Windows need finite samples: a NaN or inf in a run's channels raises
+``ValueError`` naming the run, the sample time and the channel (check the run
+with ``roadsurface validate``).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +47,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from .._io import read_json, write_json
 from .channels import CHANNEL_NAMES, N_CHANNELS
-from .runs import Run, RunSet
+from .run_folders import RunSet
+from .runs import Run
 from .surfaces import MuToSurface
 
 NormaliseMethod = Literal["thesis", "minmax", "zscore"]
@@ -81,7 +91,9 @@ class Normaliser:
         if x.ndim != 2 or x.shape[0] == 0:
             raise ValueError(f"need a non-empty (n, channels) array to fit, got shape {x.shape}")
         if not np.isfinite(x).all():
-            raise ValueError("training samples contain NaN or inf")
+            i, j = (int(v) for v in np.argwhere(~np.isfinite(x))[0])
+            name = CHANNEL_NAMES[j] if x.shape[1] == N_CHANNELS else f"channel {j}"
+            raise ValueError(f"training samples contain NaN or inf (first: {x[i, j]} in {name} at sample {i + 1})")
         lo, hi = x.min(axis=0), x.max(axis=0)
         mean, std = x.mean(axis=0), x.std(axis=0)
         span = np.where(hi > lo, hi - lo, 1.0)
@@ -99,7 +111,11 @@ class Normaliser:
 
     def fit(self, runs: Iterable[Run]) -> Normaliser:
         """Fit on the 15 channels (SI) of ``runs`` - pass training runs only."""
-        arrays = [r.channels_si() for r in runs]
+        arrays = []
+        for r in runs:
+            x = r.channels_si()
+            check_finite(r, x, "training run")
+            arrays.append(x)
         if not arrays:
             raise ValueError("no training runs to fit the normalisation on")
         return self.fit_array(np.concatenate(arrays, axis=0))
@@ -231,6 +247,32 @@ class WindowSet:
         return self.select(self.run_ids == run_id)
 
 
+def check_finite(
+    run: Run,
+    x: npt.NDArray[np.floating[Any]],
+    what: str = "run",
+    raw: npt.NDArray[np.floating[Any]] | None = None,
+) -> None:
+    """Raise ``ValueError`` naming the run, sample time and channel of the first non-finite value of ``x``.
+
+    ``x`` is ``run``'s channels, shape ``(n_samples, C)``; ``raw``, when given,
+    is what ``x`` was normalised from (the message then shows the raw value).
+    """
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return
+    i, j = (int(v) for v in np.argwhere(bad)[0])
+    name = CHANNEL_NAMES[j] if x.shape[1] == N_CHANNELS else f"channel {j}"
+    t = run.time[i] if i < run.n_samples else float("nan")
+    n_bad = int(bad.sum())
+    more = f" ({n_bad} non-finite value(s) in all)" if n_bad > 1 else ""
+    value = f"{x[i, j]}" if raw is None else f"{raw[i, j]:g} (SI), which becomes {x[i, j]} after normalisation,"
+    raise ValueError(
+        f"{what} {run.run_id}: channel {name} is {value} at time {t:g} s (sample {i + 1}){more}; "
+        "windows need finite values: check the run with `roadsurface validate`"
+    )
+
+
 def make_windows(
     runs: Iterable[Run],
     normaliser: Normaliser,
@@ -255,10 +297,16 @@ def make_windows(
     WindowSet
         ``N - window + 1`` windows per run of ``N`` samples.
 
+    Raises
+    ------
+    ValueError
+        A run that gives windows has a NaN or inf in a channel (before or
+        after normalisation); the message names the run, time and channel.
+
     Examples
     --------
     >>> import pandas as pd
-    >>> from roadsurface.data.runs import RunMetadata
+    >>> from roadsurface.data.run_metadata import RunMetadata
     >>> df = pd.DataFrame({"time": np.arange(25) * 0.1, **{c: np.arange(25.0) for c in CHANNEL_NAMES}})
     >>> run = Run(RunMetadata("r", surface="wet"), df)
     >>> len(make_windows([run], Normaliser().fit([run])))
@@ -270,7 +318,13 @@ def make_windows(
     offset = 0
     for run in runs:
         n = run.n_samples
-        x = normaliser.transform(run.channels_si())
+        raw = run.channels_si()
+        if n >= window:
+            check_finite(run, raw)
+        with np.errstate(over="ignore"):  # an overflow to inf is reported just below, with its run
+            x = normaliser.transform(raw)
+        if n >= window:
+            check_finite(run, x, raw=raw)
         chunks.append(x)
         if n >= window:
             last = np.arange(window - 1, n)
@@ -305,42 +359,69 @@ def split_runs(
 ) -> tuple[list[str], list[str]]:
     """Split runs into train and validation **by run** (Section 5.1: 90 / 10).
 
+    How many runs go to validation (``n`` runs in all, ``m`` in a group):
+
+    * each group gives ``round(val_fraction * m)``, at least 1 when
+      ``val_fraction > 0`` and ``m >= 2`` (a validation set was asked for, so
+      every group that can spare a run is represented), and never its last
+      run (every group keeps a training run; a group of one gives none);
+    * in all at most ``ceil(val_fraction * n)``: when the per-group minimum
+      would exceed it, the groups whose share is most above
+      ``val_fraction * m`` give one run back each (ties by a seeded draw). So
+      small data sets are not halved: 6 runs, 2 per surface, at 0.1 give 1
+      validation run (not 3); the thesis's 134 runs give 14, as before;
+    * none when ``val_fraction == 0``; at least 1 when ``val_fraction > 0``
+      and some group has two runs or more.
+
     Parameters
     ----------
     run_ids : sequence of str
         Runs to split (the catalog's ``trainval`` runs).
     val_fraction : float
-        Share of runs for validation; at least one run when there are two or more.
+        Share of runs for validation, in ``[0, 1)``.
     seed : int
-        Seed of the shuffle (the result does not depend on the input order).
+        Seed of the draw (the result does not depend on the input order).
     strata : sequence of str, optional
         A group per run (e.g. its surface); the validation share is then drawn
-        within each group so every group is represented.
+        within each group so that every group is represented where the count allows.
 
     Returns
     -------
     train_ids, val_ids : list of str
-        Disjoint; together they are ``run_ids``.
+        Disjoint; together they are ``run_ids``, each in the input order.
     """
     ids = list(run_ids)
     if len(set(ids)) != len(ids):
         raise ValueError("run ids must be unique")
     if not 0.0 <= val_fraction < 1.0:
         raise ValueError(f"val_fraction must lie in [0, 1), got {val_fraction}")
+    if strata is not None and len(strata) != len(ids):
+        raise ValueError(f"strata must give one group per run: {len(strata)} groups for {len(ids)} runs")
     rng = np.random.default_rng(seed)
     groups: dict[str, list[str]] = {}
     for i, rid in enumerate(ids):
         groups.setdefault(strata[i] if strata is not None else "", []).append(rid)
-    val: list[str] = []
-    for key in sorted(groups):
-        members = sorted(groups[key])
-        n_val = int(round(val_fraction * len(members)))
-        if val_fraction > 0 and len(members) >= 2:
-            n_val = max(1, n_val)
+    keys = sorted(groups)
+    take: dict[str, int] = {}
+    for k in keys:
+        m = len(groups[k])
+        t = int(round(val_fraction * m))
+        if val_fraction > 0 and m >= 2:
+            t = max(1, t)
+        take[k] = min(t, m - 1)
+    cap = math.ceil(round(val_fraction * len(ids), 9))  # round: 0.1 * 30 is 3.0000000000000004
+    # own generator for the ties, so the draw of runs within each group is the same as without the cap
+    tiebreak = dict(zip(keys, np.random.default_rng([seed, 1]).permutation(len(keys)).tolist(), strict=True))
+    while sum(take.values()) > cap:
+        k = max((k for k in keys if take[k] > 0),
+                key=lambda k: (take[k] - val_fraction * len(groups[k]), -tiebreak[k]))
+        take[k] -= 1
+    val: set[str] = set()
+    for k in keys:
+        members = sorted(groups[k])
         order = rng.permutation(len(members))
-        val.extend(members[j] for j in order[:n_val])
-    val_set = set(val)
-    return [r for r in ids if r not in val_set], [r for r in ids if r in val_set]
+        val.update(members[j] for j in order[: take[k]])
+    return [r for r in ids if r not in val], [r for r in ids if r in val]
 
 
 @dataclass

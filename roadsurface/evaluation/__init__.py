@@ -1,4 +1,4 @@
-"""Evaluation: metrics, the thesis's reference figures, results files, reports and the pipeline.
+"""Evaluation: metrics, scoring, the thesis's reference figures, results files and reports.
 
 Owns everything downstream of a trained model:
 
@@ -11,11 +11,12 @@ Owns everything downstream of a trained model:
   5.10 beside the thesis, confusion matrices, one pie chart per test run and
   model as Figures 5.5-5.28, the measurement plots of Appendix B, per-run
   accuracy bars);
-* :mod:`.pipeline` - ``train`` / ``evaluate`` / ``reproduce``: simulate (or
-  reuse cached runs) -> windows -> fit -> time -> score -> report;
+* :mod:`.scoring` - a fitted model on windows: batched and single-query
+  predictions, their timings, the order of the runs;
 * :mod:`.machine` - the CPU and core count that every timing is stated with.
 
-Data flows one way: this package imports ``roadsurface.data``,
-``roadsurface.models`` and (for ``reproduce`` only) ``roadsurface.simulator``;
+Data flows one way: this package imports ``roadsurface.data`` and
+``roadsurface.models``; the workflows (:mod:`roadsurface.workflows`:
+``train``, ``evaluate``, ``reproduce``) chain it with the simulator, and
 nothing upstream imports it.
 """

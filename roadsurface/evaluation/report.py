@@ -24,9 +24,6 @@ temporary name and renamed into place.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -36,24 +33,28 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
 
 from .._io import OutputExistsError, write_text  # noqa: E402
 from ..data.runs import Run  # noqa: E402
-from ..data.surfaces import SURFACE_NAMES, Surface  # noqa: E402
+from ..data.surfaces import Surface  # noqa: E402
+from .figures import (  # noqa: E402
+    atomic_plot,
+    plot_accuracy_bars,
+    plot_confusion,
+    plot_costs,
+    plot_pie,
+)
+from .formatting import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label  # noqa: E402
 from .machine import describe  # noqa: E402
 from .metrics import DRASTICALLY_DIFFERENT_MANEUVERS  # noqa: E402
-from .reference import KB, MANEUVER_TITLES  # noqa: E402
+from .reference import MANEUVER_TITLES  # noqa: E402
 
 NOMINAL_MU_BY_NAME = {s.label: s.nominal_mu for s in Surface}
 LINEAR_GRIP_SHARE = 0.8
 """A run whose peak acceleration stays under this share of a road's mu (in g) never nears that road's grip limit."""
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
-SURFACE_COLOURS = {"ice": "#9ecae1", "wet": "#3182bd", "dry": "#d8b365", "none": "#bdbdbd"}
-THESIS_COLOUR = "#636363"
 PlotRun = Callable[[Run, Path], Any]
 
 
@@ -68,221 +69,31 @@ class ReportFiles:
 # ----------------------------------------------------------------------------- formatting
 
 
-def model_label(name: str, doc: Mapping[str, Any] | None = None) -> str:
-    """Human name of a model key, with its Nadaraya-Watson hyper-parameters when known.
-
-    Example
-    -------
-    >>> model_label("nadaraya_watson", {"hyperparameters": {"bandwidth": 0.505, "n_neighbors": 10}})
-    'Nadaraya-Watson (sigma=0.505, K=10)'
-    """
-    hp = dict((doc or {}).get("hyperparameters") or {})
-    if name.startswith("lstm"):
-        preset = hp.get("preset")
-        return "LSTM network" + (f" ({preset} preset)" if preset else "")
-    if name.startswith("nadaraya_watson") or name.startswith("nw"):
-        base = "Nadaraya-Watson re-tuned" if name.endswith("tuned") else "Nadaraya-Watson"
-        if "bandwidth" in hp and "n_neighbors" in hp:
-            return f"{base} (sigma={hp['bandwidth']:.4g}, K={hp['n_neighbors']})"
-        return base
-    return name
 
 
-def fmt_pct(x: float | None) -> str:
-    """``0.9014 -> '90.14 %'``; ``None -> '-'``."""
-    return "-" if x is None else f"{100.0 * x:.2f} %"
 
 
-def fmt_seconds(x: float | None) -> str:
-    """Seconds with three significant digits: ``0.000544 s``, ``12.3 s``; ``None -> '-'``."""
-    if x is None:
-        return "-"
-    if x == 0:
-        return "0 s"
-    return f"{x:.3g} s"
 
 
-def fmt_duration(x: float | None) -> str:
-    """A training time as the thesis writes it: ``1 h 39 min 18 s`` (and seconds).
-
-    Example
-    -------
-    >>> fmt_duration(5958)
-    '1 h 39 min 18 s'
-    """
-    if x is None:
-        return "-"
-    if x < 60:
-        return fmt_seconds(x)
-    total = int(round(x))
-    h, rem = divmod(total, 3600)
-    m, s = divmod(rem, 60)
-    return (f"{h} h " if h else "") + f"{m} min {s} s"
 
 
-def fmt_kb(n: int | None) -> str:
-    """Bytes as KB (1 KB = 1024 bytes, our reading of the thesis)."""
-    return "-" if n is None else f"{n / KB:,.0f} KB"
 
 
 # ----------------------------------------------------------------------------- figures
 
 
-def _save_png(fig: Any, path: Path) -> Path:
-    """Save a matplotlib figure to ``path`` through a temporary file in the same folder."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
-def _atomic_plot(path: Path, draw: Callable[[Path], Any]) -> Path:
-    """Call ``draw(tmp_png)`` on a fresh path in a temporary folder beside ``path``; rename onto ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", dir=path.parent))
-    tmp = tmp_dir / path.name
-    try:
-        draw(tmp)
-        os.replace(tmp, path)
-    finally:
-        plt.close("all")
-        shutil.rmtree(tmp_dir, ignore_errors=True)
-    return path
 
 
-def plot_pie(run: Mapping[str, Any], name: str, label: str, path: Path) -> Path:
-    """Pie chart of the surfaces predicted for one run by one model (Figures 5.5-5.28)."""
-    m = run["models"][name]
-    counts = {k: int(v) for k, v in m["predicted"].items() if int(v) > 0}
-    fig, ax = plt.subplots(figsize=(5.0, 4.2))
-    keys = [k for k in (*SURFACE_NAMES, "none") if k in counts]
-    vals = [counts[k] for k in keys]
-    names = [("no estimate" if k == "none" else k.capitalize()) for k in keys]
-    ax.pie(
-        vals, labels=[f"{n}: {v}" for n, v in zip(names, vals, strict=True)],
-        colors=[SURFACE_COLOURS[k] for k in keys], autopct="%1.1f%%", startangle=90, counterclock=False,
-        wedgeprops={"edgecolor": "white"},
-    )
-    ax.axis("equal")
-    fig_no = m.get("thesis_figure")
-    head = f"Figure {fig_no} (ours): " if fig_no else ""
-    ax.set_title(f"{head}{label}\n{run['title']}", fontsize=10)
-    line = f"ours {fmt_pct(m['accuracy'])} of {run['queries']} queries"
-    if m.get("thesis_accuracy") is not None:
-        line += f"  |  thesis {fmt_pct(m['thesis_accuracy'])}"
-    fig.text(0.5, 0.02, line, ha="center", fontsize=9)
-    return _save_png(fig, path)
 
 
-def plot_confusion(matrix: Sequence[Sequence[int]], label: str, path: Path) -> Path:
-    """Confusion matrix (rows true surface, columns predicted) with counts and row shares."""
-    cm = np.asarray(matrix, dtype=float)
-    cols = list(SURFACE_NAMES)
-    if cm.shape[1] > len(SURFACE_NAMES) and cm[:, len(SURFACE_NAMES):].sum() == 0:
-        cm = cm[:, : len(SURFACE_NAMES)]
-    else:
-        cols = [*SURFACE_NAMES, "none"]
-    rows = cm.sum(axis=1, keepdims=True)
-    share = np.divide(cm, rows, out=np.zeros_like(cm), where=rows > 0)
-    fig, ax = plt.subplots(figsize=(4.8, 4.0))
-    ax.imshow(share, cmap="Blues", vmin=0.0, vmax=1.0)
-    for i in range(cm.shape[0]):
-        for j in range(cm.shape[1]):
-            ax.text(j, i, f"{int(cm[i, j])}\n{100 * share[i, j]:.1f}%", ha="center", va="center",
-                    color="white" if share[i, j] > 0.6 else "black", fontsize=9)
-    ax.set_xticks(range(len(cols)), [c.capitalize() for c in cols])
-    ax.set_yticks(range(len(SURFACE_NAMES)), [c.capitalize() for c in SURFACE_NAMES])
-    ax.set_xlabel("predicted surface")
-    ax.set_ylabel("true surface")
-    ax.set_title(f"{label}\nall test queries", fontsize=10)
-    return _save_png(fig, path)
 
 
-def plot_accuracy_bars(results: Mapping[str, Any], path: Path) -> Path:
-    """Per-run accuracy of every model against the thesis's LSTM and Nadaraya-Watson."""
-    runs = results["runs"]
-    names = list(results["summary"])
-    series: list[tuple[str, list[float], str, str | None]] = []  # label, values, colour, hatch
-    palette = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e"]
-    for k, name in enumerate(names):
-        vals = [100.0 * r["models"][name]["accuracy"] for r in runs]
-        series.append((f"{model_label(name, results['models'][name])} (ours)", vals, palette[k % len(palette)], None))
-    for tkey, thesis_hatch in (("lstm", "//"), ("nadaraya_watson", "xx")):
-        src = next((n for n in names if results["models"][n].get("thesis_model") == tkey), None)
-        if src is None:
-            continue
-        vals = [r["models"][src]["thesis_accuracy"] for r in runs]
-        if any(v is not None for v in vals):
-            title = "LSTM" if tkey == "lstm" else "Nadaraya-Watson"
-            series.append((f"thesis {title}", [np.nan if v is None else 100.0 * v for v in vals], "white", thesis_hatch))
-    n, m = len(runs), len(series)
-    height = 0.8 / max(m, 1)
-    fig, ax = plt.subplots(figsize=(9.0, 1.0 + 0.55 * n * max(1.0, m / 3)))
-    y = np.arange(n)
-    for k, (lab, vals, colour, hatch) in enumerate(series):
-        ax.barh(y + (k - (m - 1) / 2) * height, vals, height=height, label=lab, color=colour,
-                hatch=hatch, edgecolor=THESIS_COLOUR if hatch else colour)
-    ax.set_yticks(y, [r["title"] for r in runs])
-    ax.invert_yaxis()
-    ax.set_xlim(0, 100)
-    ax.set_xlabel("accuracy (%)")
-    ax.set_title("Accuracy per test run: ours against the thesis (Table 5.9)")
-    axes_height_in = fig.get_size_inches()[1] * ax.get_position().height
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.5 / axes_height_in), ncol=2, fontsize=8, frameon=False)
-    ax.grid(axis="x", alpha=0.3)
-    return _save_png(fig, path)
 
 
-def _short_label(name: str) -> str:
-    if name.startswith("lstm"):
-        return "LSTM"
-    if name.startswith("nadaraya_watson") or name.startswith("nw"):
-        return "NW re-tuned" if name.endswith("tuned") else "NW"
-    return name
 
 
-def plot_costs(results: Mapping[str, Any], path: Path) -> Path:
-    """Training time, storage and mean prediction time per model against the thesis (log scale).
-
-    A zero (the thesis's Nadaraya-Watson training time) has no bar on a log
-    axis; it is written as "0" at the foot of its place.
-    """
-    names = list(results["summary"])
-    metrics = (("train_seconds", "training time (s)", 1.0), ("storage_bytes", "storage (KB)", 1.0 / KB),
-               ("mean_predict_seconds", "mean prediction time per query (s)", 1.0))
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.8))
-    for ax, (key, title, scale) in zip(axes, metrics, strict=True):
-        x = np.arange(len(names))
-        for off, who, style in ((-0.2, "ours", {"color": "#1b9e77"}),
-                                (0.2, "thesis", {"color": "white", "hatch": "//", "edgecolor": THESIS_COLOUR})):
-            vals = []
-            for name in names:
-                s = results["summary"][name]
-                v = s[key] if who == "ours" else (s.get("thesis") or {}).get(key)
-                vals.append(np.nan if v is None else float(v) * scale)
-            arr = np.asarray(vals, dtype=float)
-            pos = np.where(arr > 0, arr, np.nan)
-            ax.bar(x + off, pos, width=0.4, label=who, **style)
-            for xi, v in zip(x + off, arr, strict=True):
-                if np.isfinite(v):
-                    ax.annotate("0" if v <= 0 else f"{v:.3g}", (xi, v if v > 0 else 0.0),
-                                xycoords=("data", "data") if v > 0 else ("data", "axes fraction"),
-                                ha="center", va="bottom", fontsize=7)
-        ax.set_yscale("log")
-        ax.set_xticks(x, [_short_label(n) for n in names], fontsize=9)
-        ax.set_title(title, fontsize=10)
-        ax.grid(axis="y", alpha=0.3, which="major")
-    axes[0].legend(fontsize=8, loc="upper right")
-    fig.suptitle("Table 5.10: costs, ours against the thesis")
-    fig.tight_layout()
-    return _save_png(fig, path)
 
 
 # ----------------------------------------------------------------------------- text
@@ -563,7 +374,7 @@ def write_report(
     out = Path(out_dir)
     report_path = out / REPORT_FILE
     if report_path.exists() and not force:
-        raise OutputExistsError(f"{report_path} exists; pass --force (force=True) to overwrite it")
+        raise OutputExistsError(f"{report_path} exists; pass --force to overwrite it")
     figs = out / FIGURES_DIR
     names = list(results["summary"])
     run_list = list(results["runs"])
@@ -585,7 +396,7 @@ def write_report(
         for r in draw_runs:
             draw = partial(_call_plot_run, plot_run, runs[r["run_id"]])
             jobs.append((f"measurements {r['run_id']}", partial(
-                _atomic_plot, figs / f"measurements_{_safe(r['run_id'])}.png", draw)))
+                atomic_plot, figs / f"measurements_{_safe(r['run_id'])}.png", draw)))
 
     written: list[Path] = []
     with Progress(TextColumn("[bold]report[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -604,8 +415,10 @@ def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[
     """The report's Markdown text; figure links point into ``figures/``."""
     names = list(results["summary"])
     cfg = results.get("config", {})
+    title = ("Road surface classification: reproduction of the thesis's Chapter 5" if cfg.get("catalog")
+             else "Road surface classification: evaluation of a saved model")
     lines = [
-        "# Road surface classification: reproduction of the thesis's Chapter 5",
+        f"# {title}",
         "",
         f"Made {results['created_utc']} by roadsurface {results['software_version']}.",
         "",
@@ -617,8 +430,8 @@ def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[
                 "n_train_windows", "n_val_windows", "n_test_windows", "latency_sample"):
         if key in cfg and cfg[key] is not None:
             lines.append(f"- {key.replace('_', ' ')}: `{cfg[key]}`")
-    if results.get("timings"):
-        stages = {k: v for k, v in results["timings"].items() if k not in ("total", "report")}
+    stages = {k: v for k, v in (results.get("timings") or {}).items() if k not in ("total", "report")}
+    if stages:
         lines.append("- Wall time per stage: " + ", ".join(f"{k} {fmt_duration(v)}" for k, v in stages.items())
                      + " (the report's own stage and the final total are in results.json)")
     if results.get("failures"):

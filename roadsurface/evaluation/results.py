@@ -53,7 +53,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import __version__
-from .._io import read_json, read_npz, write_json, write_npz
+from .._io import read_json, read_npz, sha256_file, write_json, write_npz
 from ..data.surfaces import SURFACE_NAMES
 from .metrics import (
     DRASTICALLY_DIFFERENT_MANEUVERS,
@@ -454,6 +454,23 @@ def save_predictions(path: str | Path, evaluations: Sequence[ModelEvaluation], f
     return write_npz(path, arrays, force=force)
 
 
+def record_files(doc: dict[str, Any], folder: str | Path, names: Sequence[str]) -> dict[str, Any]:
+    """Add ``files: {name: {"sha256", "bytes"}}`` for the array files ``names`` in ``folder`` to ``doc``."""
+    root = Path(folder)
+    doc["files"] = {n: {"sha256": sha256_file(root / n), "bytes": (root / n).stat().st_size} for n in names}
+    return doc
+
+
 def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a file written by :func:`save_predictions` (``allow_pickle=False``)."""
-    return read_npz(path, "predictions file")
+    """Read a file written by :func:`save_predictions` (``allow_pickle=False``).
+
+    When a ``results.json`` beside it records the file's SHA-256 (``files``),
+    the file is checked against it first.
+    """
+    p = Path(path)
+    res = p.parent / RESULTS_FILE
+    expected = None
+    if res.exists():
+        entry = (read_json(res).get("files") or {}).get(p.name)
+        expected = entry.get("sha256") if isinstance(entry, dict) else None
+    return read_npz(p, "predictions file", sha256=expected)

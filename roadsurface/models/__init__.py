@@ -17,14 +17,14 @@ from typing import Any
 from .persistence import ModelFileError, load_model, save_model
 
 _LAZY = {
-    "KNNClassifier": "knn",
-    "KNNRegressor": "knn",
-    "NadarayaWatsonClassifier": "nadaraya_watson",
-    "NadarayaWatsonRegressor": "nadaraya_watson",
+    "KNNClassifier": "neighbors.knn",
+    "KNNRegressor": "neighbors.knn",
+    "NadarayaWatsonClassifier": "neighbors.nadaraya_watson",
+    "NadarayaWatsonRegressor": "neighbors.nadaraya_watson",
     "tune_nadaraya_watson": "tuning_nw",
     "tune_nadaraya_watson_regressor": "tuning_nw",
-    "LSTMClassifier": "lstm",
-    "LSTMRegressor": "lstm",
+    "LSTMClassifier": "neural.estimators",
+    "LSTMRegressor": "neural.estimators",
 }
 
 __all__ = ["ModelFileError", "load_model", "save_model", *_LAZY]

@@ -33,8 +33,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .._io import OutputExistsError, atomic_path, write_json  # noqa: E402
-from .knn import KNNClassifier  # noqa: E402
-from .nadaraya_watson import NadarayaWatsonRegressor  # noqa: E402
+from .neighbors.knn import KNNClassifier  # noqa: E402
+from .neighbors.nadaraya_watson import NadarayaWatsonRegressor  # noqa: E402
 
 _TABLE_4_1_ROWS: tuple[tuple[float, float, str], ...] = (
     (100, 100, "Red"), (200, 200, "Red"), (120, 200, "Red"), (50, 120, "Red"),
@@ -77,7 +77,7 @@ def parabola_training(
 def _refuse_existing(paths: list[Path], force: bool) -> None:
     existing = [str(p) for p in paths if p.exists()]
     if existing and not force:
-        raise OutputExistsError(f"{', '.join(existing)} exist; pass --force (force=True) to overwrite")
+        raise OutputExistsError(f"{', '.join(existing)} exist; pass --force to overwrite")
 
 
 def _save(fig: Any, path: Path, force: bool) -> None:

@@ -32,7 +32,7 @@ import optuna
 from optuna.pruners import HyperbandPruner
 from optuna.samplers import TPESampler
 
-from .lstm import LSTMClassifier
+from .neural.estimators import LSTMClassifier
 
 __all__ = [
     "L1_CHOICES",
@@ -226,8 +226,20 @@ def tune(
     objective = HyperbandObjective(X_train, y_train, X_val, y_val, max_epochs, batch_size,
                                    learning_rate, cell_activation,
                                    random_state=0 if seed is None else seed, num_threads=num_threads)
-    study.optimize(objective, n_trials=n_trials, timeout=timeout, show_progress_bar=show_progress_bar,
-                   gc_after_trial=True)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    # one progress-bar library in the project: a Rich bar fed by Optuna's trial callback (not its tqdm bar)
+    with Progress(TextColumn("[bold]tune[/] trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[best]}"), disable=not show_progress_bar) as bar:
+        task = bar.add_task("trials", total=n_trials, best="")
+
+        def advance(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+            values = [t.value for t in study.trials
+                      if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None]
+            best = f"best {max(values):.4f}" if values else ""
+            bar.update(task, advance=1, best=best)
+
+        study.optimize(objective, n_trials=n_trials, timeout=timeout, callbacks=[advance], gc_after_trial=True)
     return study
 
 

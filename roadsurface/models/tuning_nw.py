@@ -23,9 +23,14 @@ import numpy as np
 import numpy.typing as npt
 
 from ..data.surfaces import MuToSurface
-from .nadaraya_watson import NadarayaWatsonClassifier, NadarayaWatsonRegressor, nw_weights
 from .neighbors import Neighbourhoods
 from .neighbors._estimator import as_features, as_vector
+from .neighbors.nadaraya_watson import (
+    NadarayaWatsonClassifier,
+    NadarayaWatsonRegressor,
+    nominal_mu,
+    nw_weights,
+)
 
 DEFAULT_KS: tuple[int, ...] = (1, 2, 3, 5, 7, 10, 15, 20, 30, 50)
 
@@ -114,7 +119,7 @@ def tune_nadaraya_watson(
     clf = NadarayaWatsonClassifier(
         bandwidth=bws[0], n_neighbors=kk[-1], kernel=kernel, backend=backend,
         mu_boundaries=mu_boundaries,
-    ).fit(X_tr, y_tr, mu=mu_tr)
+    ).fit(X_tr, y_tr, mu=nominal_mu(y_tr) if mu_tr is None else mu_tr)
     yv = np.asarray(y_val).astype(np.int64)
     if yv.shape != (Xv.shape[0],):
         raise ValueError(f"y_val must have shape ({Xv.shape[0]},), got {yv.shape}")

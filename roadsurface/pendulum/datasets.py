@@ -304,9 +304,13 @@ class PendulumData:
         )
 
 
-def load_saved_arrays(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a file written by :meth:`PendulumData.save` (``allow_pickle=False``)."""
-    return load_npz(Path(path))
+def load_saved_arrays(path: str | Path, sha256: str | None = None) -> dict[str, np.ndarray]:
+    """Read a file written by :meth:`PendulumData.save` (``allow_pickle=False``).
+
+    ``sha256``: the checksum recorded in the study's ``results.json``
+    (``sha256["datasets.npz"]``); a file that differs is refused, named.
+    """
+    return load_npz(Path(path), sha256=sha256)
 
 
 def build_datasets(

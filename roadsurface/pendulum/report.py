@@ -32,7 +32,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from .._io import OutputExistsError, atomic_path, check_writable, write_json, write_text  # noqa: E402
+from .._io import (  # noqa: E402
+    OutputExistsError,
+    atomic_path,
+    check_writable,
+    sha256_file,
+    write_json,
+    write_text,
+)
 from .datasets import MEASUREMENT_NAMES, MEASUREMENT_UNITS  # noqa: E402
 from .study import StudyResult, thesis_reference  # noqa: E402
 
@@ -307,7 +314,7 @@ def write_outputs(
             dest = models / folder.name
             if dest.exists():
                 if not force:
-                    raise OutputExistsError(f"{dest} exists; pass --force (force=True) to overwrite it")
+                    raise OutputExistsError(f"{dest} exists; pass --force to overwrite it")
                 shutil.rmtree(dest)
             shutil.move(str(folder), str(dest))
     res["files"] = {
@@ -316,6 +323,7 @@ def write_outputs(
         "datasets": DATA_FILE,
         "models": sorted(f"models/{p.name}" for p in models.iterdir() if p.is_dir()),
     }
+    res["sha256"] = {DATA_FILE: sha256_file(out / DATA_FILE)}
     write_text(out / REPORT_FILE, report_markdown(result, res), force=True)
     write_json(out / RESULTS_FILE, _json_safe(res), force=True)
     return res

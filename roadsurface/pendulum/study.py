@@ -5,10 +5,10 @@ One call of :func:`run_study`:
 1. builds the 24 training data sets and the test set (:mod:`.datasets`);
 2. fits the shared-model-code estimators on the 11,760 training windows:
 
-   * :class:`roadsurface.models.lstm.LSTMRegressor` as Table 3.4 (two
+   * :class:`roadsurface.models.neural.LSTMRegressor` as Table 3.4 (two
      10-unit LSTM layers with ReLU cell activation, a linear dense output;
      100 epochs, batch 15, Keras's default Adam 1e-3, final weights);
-   * :class:`roadsurface.models.nadaraya_watson.NadarayaWatsonRegressor` with
+   * :class:`roadsurface.models.neighbors.nadaraya_watson.NadarayaWatsonRegressor` with
      the Gaussian kernel, ``sigma = 0.21`` and the closeness threshold 0.63
      of Sec. 4.4, over all training points within the threshold
      (Algorithm 3, no K limit);
@@ -320,8 +320,8 @@ def run_study(
     -------
     StudyResult
     """
-    from ..models.lstm import LSTMRegressor
-    from ..models.nadaraya_watson import NadarayaWatsonRegressor
+    from ..models.neighbors.nadaraya_watson import NadarayaWatsonRegressor
+    from ..models.neural import LSTMRegressor
 
     cfg = config or StudyConfig()
     t_start = time.perf_counter()

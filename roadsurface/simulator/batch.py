@@ -32,7 +32,8 @@ import pandas as pd
 
 from ..data.catalog import Catalog, Scenario
 from ..data.channels import CHANNEL_NAMES, KMH_TO_M_S, from_si
-from ..data.runs import Run, RunMetadata
+from ..data.run_metadata import RunMetadata
+from ..data.runs import Run
 from ..data.surfaces import MuToSurface
 from . import powertrain as ptr
 from ._fast import clip

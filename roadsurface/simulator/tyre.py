@@ -10,6 +10,12 @@ with LMUV = 0 and A_mu = 1). Equation numbers are cited next to the code.
 Axes and signs (ISO 8855, Pacejka 2012 ch. 4): x forward, y left, z up at the
 contact point.
 
+This module is longer than the project's usual 600 lines on purpose: the
+equations (4.E1)-(4.E78) are kept together, in the book's order, so that each
+can be checked against the next one (the Gymnasium CartPole style of one
+physics model in one readable place); splitting pure slip, combined slip and
+the aligning moment apart would scatter shared intermediate terms.
+
 * ``kappa`` -- longitudinal slip ratio, ``kappa = (Omega r_e - V_cx) / |V_cx|``:
   positive while driving (Fx > 0), -1 for a locked wheel moving forward.
 * ``alpha`` -- slip angle (rad), ``tan(alpha) = -V_cy / |V_cx|``: a positive

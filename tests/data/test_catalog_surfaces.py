@@ -62,3 +62,20 @@ def test_surfaces_one_hot_and_lookup():
         MuToSurface(0.7, 0.4)
     with pytest.raises(ValueError, match="unknown surface"):
         Surface.parse("snow")
+
+
+def test_catalog_errors_list_every_bad_row(tmp_path):
+    f = tmp_path / "bad.csv"
+    f.write_text("maneuver,surface,target_speed_kmh\nmoonwalk,dry,10\nstraight,dry,50\nstraight,snow,10\n"
+                 "straight,dry,abc\n")
+    with pytest.raises(CatalogError) as exc:
+        Catalog.read(f)
+    problems = exc.value.problems
+    assert [p.split(", column")[0] for p in problems] == [f"{f}, row {i}" for i in (1, 3, 4)]
+    assert str(exc.value).startswith(f"3 problems in catalog {f}: ") and "'abc' is not a number" in str(exc.value)
+    with pytest.raises(CatalogError) as exc:
+        Catalog.from_records([{"run_id": r, "maneuver": "straight", "surface": "dry", "target_speed_kmh": 10}
+                              for r in ("a", "b", "a", "b", "b")], "mem")
+    assert exc.value.problems == ["mem: run id 'a' appears twice", "mem: run id 'b' appears 3 times"]
+    with pytest.raises(CatalogError, match="row 2: not a table"):
+        Catalog.from_records([{"maneuver": "straight", "surface": "dry", "target_speed_kmh": 10}, 5], "mem")  # type: ignore[list-item]

@@ -10,21 +10,15 @@ import pandas as pd
 import pytest
 
 from roadsurface._io import OutputExistsError
+from roadsurface._warn import RoadsurfaceWarning
 from roadsurface.data.channels import CHANNEL_NAMES, CHANNELS, from_si, to_si
-from roadsurface.data.importer import (
-    ImportOptions,
-    RunInfo,
-    box_average,
-    choose_method,
-    import_csv,
-    import_files,
-    output_times,
-    parse_mapping,
-    sample_and_hold,
-    sanitise_run_id,
-)
-from roadsurface.data.runs import read_runs
-from roadsurface.data.validation import DataValidationError
+from roadsurface.data.column_map import parse_mapping
+from roadsurface.data.ground_truth import RunInfo
+from roadsurface.data.importer import import_csv, import_files, sanitise_run_id
+from roadsurface.data.problems import DataValidationError
+from roadsurface.data.resampling import box_average, choose_method, output_times, sample_and_hold
+from roadsurface.data.run_folders import read_runs
+from roadsurface.data.samples import MAX_UPSAMPLING, ImportOptions
 
 # analytic test signals (thesis units): ramps, a slow sine, vibration at the box filter's nulls
 F_SLOW = 0.5  # Hz
@@ -313,7 +307,8 @@ def test_import_files_all_or_nothing_and_force(tmp_path: Path) -> None:
     assert not out.exists()
     (p,) = exc.value.errors
     assert p.file.endswith("bad.csv") and p.column == "Time" and p.line == 52 and p.value == "abc"
-    import_files([good], out)
+    with pytest.warns(RoadsurfaceWarning, match="no ground truth"):
+        import_files([good], out)
     before = {q.name: q.stat().st_mtime_ns for q in out.iterdir()}
     with pytest.raises(OutputExistsError):
         import_files([good], out)
@@ -343,6 +338,8 @@ def test_run_info_validation() -> None:
         RunInfo(maneuver="drift")
     with pytest.raises(ValueError, match="--period"):
         ImportOptions(period_s=0.0)
+    with pytest.raises(ValueError, match="--time-unit"):
+        ImportOptions(time_unit="min")
 
 
 def test_docs_channel_table_matches_the_code() -> None:
@@ -355,3 +352,178 @@ def test_docs_channel_table_matches_the_code() -> None:
         assert float(r[5]) == pytest.approx(ch.scale, rel=1e-9)
         lo, hi = (float(x) for x in r[7].split(".."))
         assert (lo, hi) == ch.physical_range
+
+
+# ----------------------------------------------------------------------------- time units
+
+
+def _scaled_time(path: Path, factor: float, unit: str | None = None, rate_hz: float = 100.0) -> Path:
+    """``carsim_csv`` with the time column multiplied by ``factor``, with a units row of ``unit``."""
+    f = carsim_csv(path, rate_hz=rate_hz, units_row=unit is not None)
+    lines = f.read_text().splitlines()
+    start = 2 if unit is not None else 1
+    if unit is not None:
+        lines[1] = unit + lines[1][1:]  # the time cell was "s"
+    for i in range(start, len(lines)):
+        t, rest = lines[i].split(",", 1)
+        lines[i] = f"{float(t) * factor:.12g},{rest}"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+def test_time_in_milliseconds_without_units_row_is_refused_with_a_hint(tmp_path: Path) -> None:
+    f = _scaled_time(tmp_path / "time_ms.csv", 1000.0)
+    run, report = import_csv(f)
+    assert run is None
+    (p,) = report.errors
+    assert p.code == "time_unit" and p.column == "Time"
+    assert "looks like milliseconds" in p.message and "--time-unit ms" in p.message and "--time-unit s" in p.message
+    run, report = import_csv(f, ImportOptions(time_unit="ms"))
+    assert report.ok and run is not None
+    plain, _ = import_csv(carsim_csv(tmp_path / "plain.csv"))
+    assert plain is not None
+    pd.testing.assert_frame_equal(run.data, plain.data)
+    assert run.meta.extra["input_time_unit"] == "ms"
+    # --time-unit s accepts the slow clock (here at a period that does not upsample 100x)
+    run, report = import_csv(f, ImportOptions(time_unit="s", period_s=10.0))
+    assert report.ok and run is not None and run.duration_s == pytest.approx(3000.0)
+    # a few hand-made rows are not judged
+    small = carsim_csv(tmp_path / "small.csv", rate_hz=1.0, duration_s=3.0)
+    assert import_csv(small)[1].ok
+
+
+@pytest.mark.parametrize(("unit", "factor"), [("ms", 1e3), ("us", 1e6), ("[ms]", 1e3), ("µs", 1e6), ("s", 1.0)])
+def test_units_row_in_ms_or_us_converts_time(tmp_path: Path, unit: str, factor: float) -> None:
+    f = _scaled_time(tmp_path / "u.csv", factor, unit=unit)
+    run, report = import_csv(f)
+    assert report.ok and not report.problems and run is not None  # no "'ms' is not a number" errors
+    plain, _ = import_csv(carsim_csv(tmp_path / "plain.csv"))
+    assert plain is not None
+    pd.testing.assert_frame_equal(run.data, plain.data)
+
+
+def test_units_row_contradicting_time_unit_option(tmp_path: Path) -> None:
+    f = _scaled_time(tmp_path / "u.csv", 1e3, unit="ms")
+    _, report = import_csv(f, ImportOptions(time_unit="s"))
+    p = next(p for p in report.errors if p.code == "unit")
+    assert (p.line, p.value) == (2, "ms") and "--time-unit is s" in p.message
+    assert import_csv(f, ImportOptions(time_unit="ms"))[1].ok
+
+
+# ----------------------------------------------------------------------------- label contradictions
+
+
+def _with_labels(path: Path, mu: float | None = None, surface: str | None = None) -> Path:
+    f = carsim_csv(path)
+    df = pd.read_csv(f)
+    if mu is not None:
+        df["mu"] = mu
+    if surface is not None:
+        df["surface"] = surface
+    df.to_csv(f, index=False)
+    return f
+
+
+@pytest.mark.parametrize(
+    ("column", "info", "message"),
+    [
+        ({"mu": 0.35}, RunInfo(surface="dry"), "mu column 0.35 is ice by Table 5.8, but --surface says dry"),
+        ({"surface": "ice"}, RunInfo(surface="dry"), "surface column says ice, but --surface says dry"),
+        ({"mu": 0.35}, RunInfo(mu=0.9), "mu column 0.35 is ice by Table 5.8, but --mu 0.9 is dry by Table 5.8"),
+        ({"surface": "wet"}, RunInfo(mu=0.1), "surface column says wet, but --mu 0.1 is ice by Table 5.8"),
+    ],
+)
+def test_labels_contradicting_the_file_are_refused(tmp_path: Path, column: dict, info: RunInfo,  # type: ignore[type-arg]
+                                                   message: str) -> None:
+    f = _with_labels(tmp_path / "with_label.csv", **column)
+    run, report = import_csv(f, info=info)
+    assert run is None
+    (p,) = report.errors
+    name = next(iter(column))
+    assert p.code == "label_conflict" and p.column == name and (p.line, p.row) == (2, 1)
+    assert p.file == str(f) and message in p.message and "301 of 301 rows disagree" in p.message
+
+
+def test_labels_that_agree_are_accepted(tmp_path: Path) -> None:
+    assert import_csv(_with_labels(tmp_path / "a.csv", mu=0.35), info=RunInfo(surface="ice"))[1].ok
+    assert import_csv(_with_labels(tmp_path / "b.csv", mu=0.35), info=RunInfo(mu=0.3))[1].ok
+    assert import_csv(_with_labels(tmp_path / "c.csv", surface="dry"), info=RunInfo(surface="dry"))[1].ok
+
+
+def test_wrong_surface_word_says_what_is_expected(tmp_path: Path) -> None:
+    f = _with_labels(tmp_path / "badlabel.csv", surface="snow")
+    _, report = import_csv(f)
+    p = report.errors[0]
+    assert p.code == "non_numeric" and p.column == "surface"
+    assert p.message == "'snow' is not a surface label (ice, wet, dry, 0, 1 or 2)"
+
+
+# ----------------------------------------------------------------------------- awkward CSV files
+
+
+def test_semicolon_file_with_decimal_commas_is_read(tmp_path: Path) -> None:
+    f = carsim_csv(tmp_path / "comma.csv")
+    pd.read_csv(f).to_csv(f, index=False, sep=";", decimal=",", float_format="%.12g")
+    run, report = import_csv(f)
+    assert report.ok and not report.problems and run is not None
+    assert any("looks like ';'-separated with decimal commas" in n for n in report.notes)
+    plain, _ = import_csv(carsim_csv(tmp_path / "plain.csv"))
+    assert plain is not None
+    pd.testing.assert_frame_equal(run.data, plain.data)
+
+
+def test_truncated_last_line_is_one_error_or_dropped_when_lenient(tmp_path: Path) -> None:
+    f = carsim_csv(tmp_path / "trunc.csv")
+    text = f.read_text()
+    f.write_text(text[: len(text) - 60])  # power loss in the middle of the last line
+    run, report = import_csv(f)
+    assert run is None
+    (p,) = report.errors
+    assert p.code == "truncated" and p.line == 302 and p.repairable and "--lenient drops" in p.message
+    run, report = import_csv(f, ImportOptions(lenient=True))
+    assert report.ok and run is not None and [q.code for q in report.warnings] == ["truncated"]
+    assert run.meta.extra["input_samples"] == 300
+
+
+def test_period_is_checked_against_the_input(tmp_path: Path) -> None:
+    f = carsim_csv(tmp_path / "x.csv")  # 3 s at 100 Hz
+    (p,) = import_csv(f, ImportOptions(period_s=100.0))[1].errors
+    assert p.code == "period" and "--period 100 s gives 1 sample" in p.message and "3 s" in p.message
+    (p,) = import_csv(f, ImportOptions(period_s=1e-5))[1].errors
+    assert p.code == "period" and "1000x finer" in p.message and "0.01 s" in p.message
+    assert f"{MAX_UPSAMPLING:g}x" in p.message
+    assert import_csv(f, ImportOptions(period_s=1e-4))[1].ok  # exactly 100x is allowed
+    two = carsim_csv(tmp_path / "tworows.csv", duration_s=0.01)  # 2 rows, 10 ms apart
+    run, report = import_csv(two)
+    assert run is None and [q.code for q in report.errors] == ["period"]
+    assert "a run needs at least 2" in report.errors[0].message
+
+
+def test_jittered_fast_log_imports_cleanly_and_real_gaps_are_still_found(tmp_path: Path) -> None:
+    f = carsim_csv(tmp_path / "jitter.csv", duration_s=10.0)
+    df = pd.read_csv(f)
+    rng = np.random.default_rng(3)
+    df["Time"] = df["Time"] + rng.uniform(-0.003, 0.003, len(df))  # +-3 ms on a 10 ms clock
+    df.to_csv(f, index=False)
+    assert (np.diff(df["Time"]) > 0.015).sum() >= 3  # the old rule called these gaps
+    run, report = import_csv(f)
+    assert report.ok and not report.problems and run is not None
+    assert run.meta.extra["bridged_gaps"] == 0
+    np.testing.assert_allclose(run.data["Vx_SM"].to_numpy()[1:-1], 50.0 + 10.0 * run.time[1:-1], atol=0.02)
+    df.drop(index=[500, 501]).to_csv(f, index=False)  # two samples really missing
+    (p,) = import_csv(f)[1].errors
+    assert p.code == "gap" and p.row == 501 and "about 2 missing sample(s)" in p.message
+
+
+def test_import_without_ground_truth_warns_once(tmp_path: Path) -> None:
+    files = [carsim_csv(tmp_path / f"{k}.csv") for k in ("a", "b")]
+    with pytest.warns(RoadsurfaceWarning) as caught:
+        import_files(files, tmp_path / "runs")
+    (w,) = caught
+    assert "2 of 2 imported run(s) have no ground truth (a, b)" in str(w.message)
+    assert "train" in str(w.message) and "evaluate" in str(w.message)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        import_files(files, tmp_path / "labelled", info=RunInfo(surface="wet"))

@@ -9,20 +9,29 @@ import pandas as pd
 import pytest
 
 from roadsurface.data.channels import CHANNEL_NAMES
-from roadsurface.data.importer import ImportOptions, parse_mapping, read_csv
-from roadsurface.data.runs import Run, RunMetadata, write_run, write_runs
-from roadsurface.data.validation import (
-    MAX_REPORTS_PER_KIND,
-    Problem,
+from roadsurface.data.column_checks import (
     check_labels,
     check_range,
     find_gaps,
     missing_runs,
-    sample_locator,
-    validate_run,
-    validate_run_file,
-    validate_run_folder,
+    parse_numeric,
 )
+from roadsurface.data.column_map import parse_mapping
+from roadsurface.data.csv_reader import read_csv
+from roadsurface.data.problems import (
+    MAX_REPORTS_PER_KIND,
+    DataValidationError,
+    Problem,
+    ValidationReport,
+    count_problems,
+    csv_locator,
+    sample_locator,
+)
+from roadsurface.data.run_checks import validate_run, validate_run_file, validate_run_folder
+from roadsurface.data.run_folders import write_runs
+from roadsurface.data.run_metadata import RunMetadata
+from roadsurface.data.runs import Run, write_run
+from roadsurface.data.samples import ImportOptions
 
 
 def good_frame(n: int = 60, rate_hz: float = 100.0) -> pd.DataFrame:
@@ -272,3 +281,53 @@ def test_many_repairable_holes_are_summarised_and_stay_repairable(tmp_path: Path
     assert errs[-1].message == "and 6 more missing cell(s) in 6 more place(s); all repairable with --lenient"
     (only_error,) = errors(f, lenient=True)
     assert only_error.row == 1 and "start of the data" in only_error.message
+
+
+def test_timestamp_jitter_is_no_gap() -> None:
+    rng = np.random.default_rng(7)
+    nominal = np.arange(2000) * 0.01
+    t = nominal + rng.uniform(-0.003, 0.003, nominal.size)  # up to 0.3 of an interval late or early
+    assert (np.diff(t) > 0.015).sum() > 20
+    med, gaps = find_gaps(t)
+    assert med == pytest.approx(0.01, rel=0.05) and gaps == []
+    # a slow clock drift does not add up to gaps either
+    _, gaps = find_gaps(nominal * 1.0004 + rng.uniform(-0.003, 0.003, nominal.size))
+    assert gaps == []
+    # real missing samples in the jittered log: found, and counted right
+    keep = np.ones(t.size, dtype=bool)
+    keep[[300, 1200, 1201, 1202]] = False
+    _, gaps = find_gaps(t[keep])
+    assert [(g.before, g.missing_samples) for g in gaps] == [(299, 1), (1198, 3)]
+
+
+def test_problem_count_includes_the_summarised_ones(tmp_path: Path) -> None:
+    df = good_frame(200)
+    for i in range(20, 180, 20):  # 8 gaps of 1 missing sample each
+        df = df.drop(index=i)
+    f = write(df, tmp_path / "gaps.csv")
+    _, report = read_csv(f)
+    listed = report.errors
+    assert len(listed) == MAX_REPORTS_PER_KIND + 1 and listed[-1].count == 5
+    assert "and 5 more missing sample(s) in 5 more place(s)" in listed[-1].message
+    assert count_problems(listed) == 8
+    assert str(DataValidationError([report])).startswith("8 problem(s) in 1 file(s)")
+    df = good_frame()
+    df.loc[10:19, "Ax_SM"] = 5.0
+    errs = errors(write(df, tmp_path / "many.csv"))
+    assert count_problems(errs) == 10 and errs[-1].count == 7
+    assert count_problems(ValidationReport("x").errors) == 0
+
+
+def test_parse_numeric_decimal_commas_and_huge_numbers() -> None:
+    cells = pd.Series(["0,25", "-1,5e3", "1.234,5", "", "9" * 400, "12", None], dtype=object)
+    col, probs = parse_numeric(cells, "f", "c", csv_locator(2), decimal_comma=True)
+    assert col.values[:2].tolist() == [0.25, -1500.0] and col.values[5] == 12.0
+    assert col.missing.tolist() == [False, False, False, True, False, False, True]
+    assert [(p.code, p.value) for p in probs] == [("non_numeric", "1.234,5"), ("infinite", "9" * 400)]
+    col, probs = parse_numeric(cells, "f", "c", csv_locator(2))
+    assert [p.value for p in probs if p.code == "non_numeric"] == ["0,25", "-1,5e3", "1.234,5"]
+
+
+def test_one_sample_run_is_invalid() -> None:
+    probs = validate_run(ten_hz_run(n=1), "r.parquet")
+    assert [(p.code, p.message) for p in probs] == [("empty", "run r has 1 sample; a run needs at least 2")]

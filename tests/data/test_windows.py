@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import tracemalloc
 
 import numpy as np
@@ -9,7 +10,8 @@ import pandas as pd
 import pytest
 
 from roadsurface.data.channels import CHANNEL_NAMES
-from roadsurface.data.runs import Run, RunMetadata
+from roadsurface.data.run_metadata import RunMetadata
+from roadsurface.data.runs import Run
 from roadsurface.data.windows import Normaliser, make_windows, protocol_datasets, split_runs
 
 
@@ -100,3 +102,91 @@ def test_one_million_samples_window_in_under_2_gb():
     assert len(ws) == n - 9 and x.shape == (n - 9, 10, 15)
     assert np.shares_memory(view_first, ws.samples)  # windows are views of the samples
     assert peak < 2 * 1024**3
+
+
+def _with_value(run: Run, row: int, channel: str, value: float) -> Run:
+    df = run.data.copy()
+    df.loc[row, channel] = value
+    return Run(run.meta, df)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_samples_name_run_time_and_channel(make_run, value):
+    good = make_run("good", n=30)
+    bad = _with_value(make_run("bad_run", n=30, seed=1), 17, "Ay_SM", value)
+    with pytest.raises(ValueError, match=r"training run bad_run: channel Ay_SM is .*at time 1\.7 s \(sample 18\)"):
+        Normaliser().fit([good, bad])
+    norm = Normaliser().fit([good])
+    with pytest.raises(ValueError, match=r"run bad_run: channel Ay_SM is .*at time 1\.7 s \(sample 18\)") as info:
+        make_windows([good, bad], norm)
+    assert "roadsurface validate" in str(info.value)
+    # protocol_datasets: a bad validation or test run is named too (not "window 11, step 9, channel 6")
+    test_run = Run(bad.meta.__class__.from_dict({**bad.meta.to_dict(), "split": "test"}), bad.data)
+    with pytest.raises(ValueError, match="run bad_run: channel Ay_SM"):
+        protocol_datasets([good, make_run("other", n=30, seed=2), test_run])
+    with pytest.raises(ValueError, match=r"first: .* in Ay_SM at sample 18"):
+        Normaliser().fit_array(bad.channels_si())
+    # a run too short to give a window is not checked (it gives no window)
+    short = _with_value(make_run("short", n=5), 2, "AVz", value)
+    assert len(make_windows([good, short], norm)) == 21
+
+
+def test_overflow_in_normalisation_is_named(make_run):
+    good = make_run("good", n=30)
+    norm = Normaliser("zscore").fit([good])
+    huge = _with_value(make_run("huge", n=30), 4, "Vx_SM", 1e300)
+    with pytest.raises(ValueError, match=r"run huge: channel Vx_SM is 2\.77778e\+299 \(SI\), which becomes inf"):
+        make_windows([huge], norm)
+
+
+def test_label_problems_name_run_and_time(make_run):
+    run = make_run("lab", n=20, surface=None)
+    df = run.data.copy()
+    df["surface"] = 2.0
+    df.loc[6, "surface"] = np.nan
+    with pytest.raises(ValueError, match=r"run lab: column 'surface' is nan at time 0\.6 s \(sample 7\)"):
+        Run(run.meta, df).surface_per_sample()
+    mu = np.full(20, 0.9)
+    mu[3] = np.nan
+    with pytest.raises(ValueError, match=r"run lab: column 'mu' is nan at time 0\.3 s"):
+        make_run("lab", n=20, surface=None, mu_column=mu).surface_per_sample()
+
+
+def test_small_splits_hold_out_at_most_ceil_of_the_fraction():
+    # finding 14: 6 runs, 2 per surface, val_fraction 0.1 -> 1 validation run, not 3
+    ids = [f"r{i}" for i in range(6)]
+    strata = ["ice", "ice", "wet", "wet", "dry", "dry"]
+    for seed in range(5):
+        tr, va = split_runs(ids, 0.1, seed=seed, strata=strata)
+        assert len(va) == 1 and len(tr) == 5 and set(tr) | set(va) == set(ids)
+    assert split_runs(ids, 0.0, strata=strata) == (ids, [])
+    assert split_runs(["solo"], 0.1) == (["solo"], [])  # the only run stays in training
+    assert split_runs(["a", "b"], 0.1)[1] in (["a"], ["b"])  # asked for a validation set: at least one
+    assert split_runs(["i", "w", "d"], 0.9, strata=["ice", "wet", "dry"])[1] == []  # one run per surface
+    for n, frac in [(6, 0.5), (7, 0.3), (10, 0.25), (134, 0.1), (19, 0.1), (4, 0.9)]:
+        runs = [f"x{i}" for i in range(n)]
+        groups = [("ice", "wet", "dry")[i % 3] for i in range(n)]
+        for st in (None, groups):
+            _, va = split_runs(runs, frac, seed=1, strata=st)
+            assert 1 <= len(va) <= math.ceil(frac * n), (n, frac, st, va)
+    # every surface keeps a training run, and each is represented in validation when the count allows
+    tr, va = split_runs(ids, 0.5, seed=0, strata=strata)
+    assert {strata[ids.index(v)] for v in va} == {"ice", "wet", "dry"}
+    assert {strata[ids.index(t)] for t in tr} == {"ice", "wet", "dry"}
+
+
+def test_thesis_catalog_split_keeps_its_14_validation_runs():
+    from roadsurface.data.catalog import Catalog
+
+    pool = [s for s in Catalog.load("thesis") if s.split == "trainval"]
+    tr, va = split_runs([s.run_id for s in pool], 0.1, seed=0, strata=[s.surface or "" for s in pool])
+    assert len(pool) == 134 and len(va) == 14 <= math.ceil(0.1 * 134)
+    by_id = {s.run_id: s.surface for s in pool}
+    assert sorted(by_id[v] for v in va).count("ice") == 2
+
+
+def test_protocol_with_few_runs_keeps_most_for_training(make_run):
+    runs = [make_run(f"t{i}", n=30, seed=i, surface=s) for i, s in enumerate(["ice", "wet", "dry"] * 2)]
+    runs.append(make_run("test0", n=30, split="test", seed=9))
+    data = protocol_datasets(runs, val_fraction=0.1, seed=0)
+    assert len(data.val_ids) == 1 and len(data.train_ids) == 5 and data.test_ids == ["test0"]

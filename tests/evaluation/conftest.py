@@ -10,7 +10,8 @@ import pytest
 
 from roadsurface.data.catalog import Catalog, Scenario
 from roadsurface.data.channels import CHANNEL_NAMES
-from roadsurface.data.runs import Run, RunMetadata
+from roadsurface.data.run_metadata import RunMetadata
+from roadsurface.data.runs import Run
 from roadsurface.data.surfaces import Surface
 
 SURFACE_LEVEL = {"ice": -3.0, "wet": 0.0, "dry": 3.0}

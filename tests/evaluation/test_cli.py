@@ -10,7 +10,7 @@ import torch
 from typer.testing import CliRunner
 
 from roadsurface.cli import app
-from roadsurface.data.runs import write_runs
+from roadsurface.data.run_folders import write_runs
 from roadsurface.evaluation.results import read_results
 
 runner = CliRunner()

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 import pytest
 import torch
 
-import roadsurface.evaluation.pipeline as pl
+import roadsurface.workflows.cache as pl
+import roadsurface.workflows.reproduce as rp
 from roadsurface._io import OutputExistsError
 from roadsurface.data.catalog import Catalog
 from roadsurface.evaluation.results import read_results
@@ -89,12 +90,12 @@ def test_reproduce_end_to_end_with_a_stand_in_simulator(tmp_path, monkeypatch, c
     fake = FakeSimulator(synth, fail={"trainval_ice_double_lane_change_060"})
     monkeypatch.setattr(pl, "_simulator", lambda: (fake, "fake-1"))
     out = tmp_path / "out"
-    opts = pl.ReproduceOptions(out=out, catalog=str(catalog_file), cache_dir=tmp_path / "cache", epochs=2,
+    opts = rp.ReproduceOptions(out=out, catalog=str(catalog_file), cache_dir=tmp_path / "cache", epochs=2,
                                hidden_sizes=(8,), progress=False)
-    doc = pl.reproduce(opts)
+    doc = rp.reproduce(opts)
     assert read_results(out / "results.json") == doc
-    assert set(doc["summary"]) == set(pl.MODEL_NAMES)
-    for name in pl.MODEL_NAMES:
+    assert set(doc["summary"]) == set(rp.MODEL_NAMES)
+    for name in rp.MODEL_NAMES:
         assert (out / "models" / name / "model.json").exists()
         s = doc["summary"][name]
         files = [p for p in (out / "models" / name).rglob("*") if p.is_file() and p.name != "training_run.json"]
@@ -110,7 +111,7 @@ def test_reproduce_end_to_end_with_a_stand_in_simulator(tmp_path, monkeypatch, c
     assert doc["machine"]["usable_cores"] >= 1 and doc["machine"]["cpu_model"]
     assert "spun out" in (out / "report.md").read_text()
     with pytest.raises(OutputExistsError, match="results.json"):
-        pl.reproduce(opts)
+        rp.reproduce(opts)
     assert fake.calls == 1  # refused before simulating anything
 
 

@@ -8,9 +8,9 @@ import pytest
 
 from roadsurface._io import OutputExistsError
 from roadsurface.data.catalog import Catalog
+from roadsurface.evaluation.formatting import fmt_duration
 from roadsurface.evaluation.report import (
     closing_note,
-    fmt_duration,
     shortfall_notes,
     table_5_9,
     table_5_10,

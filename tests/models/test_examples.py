@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from roadsurface.cli import app
 from roadsurface.models.examples import parabola, parabola_training
-from roadsurface.models.nadaraya_watson import NadarayaWatsonRegressor
+from roadsurface.models.neighbors.nadaraya_watson import NadarayaWatsonRegressor
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -115,7 +115,9 @@ def _write_tiny_runs(folder: Path) -> None:
     import pandas as pd
 
     from roadsurface.data.channels import CHANNEL_NAMES
-    from roadsurface.data.runs import Run, RunMetadata, write_runs
+    from roadsurface.data.run_folders import write_runs
+    from roadsurface.data.run_metadata import RunMetadata
+    from roadsurface.data.runs import Run
 
     rng = np.random.default_rng(0)
     runs = []

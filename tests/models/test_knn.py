@@ -7,8 +7,8 @@ import pytest
 from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
 
 from roadsurface.models.examples import KNN_QUERY, TABLE_4_1
-from roadsurface.models.knn import KNNClassifier, KNNRegressor
 from roadsurface.models.neighbors import BACKENDS
+from roadsurface.models.neighbors.knn import KNNClassifier, KNNRegressor
 from roadsurface.models.persistence import load_model
 
 

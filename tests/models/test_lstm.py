@@ -1,4 +1,4 @@
-"""Tests of roadsurface.models.lstm: the cell, the networks and the estimators."""
+"""Tests of roadsurface.models.neural: the cell, the networks and the estimators."""
 
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
+from sklearn.exceptions import NotFittedError
 
 from roadsurface._io import OutputExistsError
 from roadsurface.data.channels import CHANNEL_NAMES
 from roadsurface.models import ModelFileError, load_model
-from roadsurface.models.lstm import (
+from roadsurface.models.neural import (
     PRESETS,
     LSTMClassifier,
     LSTMLayer,
@@ -148,13 +149,14 @@ def test_classifier_learns_separable_windows(fitted: tuple[LSTMClassifier, np.nd
     np.testing.assert_allclose(proba, ref, atol=1e-5)
     np.testing.assert_allclose(clf.predict_proba(X_test[:1]), ref[:1], atol=1e-5)
     assert clf.predict(X_test[:1])[0] == clf.predict(X_test)[0]
-    session = clf._ort_cache
-    clf._ort_cache = False  # as without onnxruntime: NumPy for <= 8 windows, PyTorch beyond
+    cache = clf._inference_cache
+    session = cache.session
+    cache.session = False  # as without onnxruntime: NumPy for <= 8 windows, PyTorch beyond
     try:
         np.testing.assert_allclose(clf.predict_proba(X_test[:3]), ref[:3], atol=1e-5)
         np.testing.assert_allclose(clf.predict_proba(X_test), ref, atol=1e-6)
     finally:
-        clf._ort_cache = session
+        cache.session = session
 
 
 def test_history_and_training_record(fitted: tuple[LSTMClassifier, np.ndarray, np.ndarray]) -> None:
@@ -209,8 +211,8 @@ def test_early_stopping_restores_best_and_checkpoints(tmp_path: Path) -> None:
 
 def test_bad_input_is_named() -> None:
     X, y = separable_windows(30)
-    with pytest.raises(ValueError, match=r"shape \(n, W, C\)"):
-        LSTMClassifier(epochs=1).fit(X[:, :, 0], y)
+    with pytest.raises(ValueError, match=r"shape \(n, W, C\) or features \(n, d\)"):
+        LSTMClassifier(epochs=1).fit(X[..., None], y)
     Xn = X.copy()
     Xn[4, 2, 7] = np.nan
     with pytest.raises(ValueError, match="window 4, step 2, channel 7"):
@@ -219,7 +221,7 @@ def test_bad_input_is_named() -> None:
         LSTMClassifier(dropout=1.5, epochs=1).fit(X, y)
     with pytest.raises(ValueError, match=r"y must have shape \(30,\)"):
         LSTMClassifier(epochs=1).fit(X, y[:5])
-    with pytest.raises(RuntimeError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         LSTMClassifier().predict(X)
     clf = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None).fit(X, y)
     with pytest.raises(ValueError, match="fitted on"):
@@ -265,7 +267,7 @@ def _edit_doc(folder: Path, **changes: object) -> None:
 def test_truncated_weights_give_clear_error(saved: Path) -> None:
     w = saved / "weights.safetensors"
     w.write_bytes(w.read_bytes()[:100])
-    with pytest.raises(ModelFileError, match="weights.safetensors: checksum"):
+    with pytest.raises(ModelFileError, match="weights.safetensors: changed since the model was saved"):
         load_model(saved)
 
 
@@ -276,14 +278,16 @@ def test_unreadable_weights_give_clear_error(saved: Path) -> None:
     junk = b"not a safetensors file"
     w.write_bytes(junk)
     doc = json.loads((saved / "model.json").read_text())
-    _edit_doc(saved, weights={**doc["weights"], "sha256": hashlib.sha256(junk).hexdigest()})
+    sha = hashlib.sha256(junk).hexdigest()
+    files = {**doc["files"], "weights.safetensors": {"sha256": sha, "bytes": len(junk)}}
+    _edit_doc(saved, weights={**doc["weights"], "sha256": sha}, files=files)
     with pytest.raises(ModelFileError, match="not a readable safetensors"):
         load_model(saved)
 
 
 def test_missing_weights(saved: Path) -> None:
     (saved / "weights.safetensors").unlink()
-    with pytest.raises(ModelFileError, match="weights file missing"):
+    with pytest.raises(ModelFileError, match="weights.safetensors: missing"):
         load_model(saved)
 
 
@@ -365,3 +369,58 @@ def test_thread_setting_is_restored() -> None:
     before = torch.get_num_threads()
     LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None, num_threads=2).fit(X, y)
     assert torch.get_num_threads() == before
+
+
+# ------------------------------------------------------------------ scikit-learn input rules
+
+
+def test_2d_input_is_windows_of_one_step() -> None:
+    rng = np.random.default_rng(0)
+    X2 = rng.normal(size=(40, 4)).astype(np.float32)
+    y = np.arange(40) % 2
+    clf = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None).fit(X2, y)
+    assert (clf.window_, clf.n_features_in_) == (1, 4)
+    np.testing.assert_array_equal(clf.predict_proba(X2), clf.predict_proba(X2[:, None, :]))
+    ref = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None).fit(X2[:, None, :], y)
+    np.testing.assert_array_equal(ref.predict_proba(X2), clf.predict_proba(X2))
+    with pytest.raises(ValueError, match="X has 3 features, but LSTMClassifier is expecting 4"):
+        clf.predict(X2[:, :3])
+    X3, y3 = separable_windows(30)
+    windowed = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None).fit(X3, y3)
+    with pytest.raises(ValueError, match=r"fitted on windows of shape \(10, 15\)"):
+        windowed.predict(X3[:, 0, :])
+
+
+def test_any_labels_classes_are_sorted_unique(tmp_path: Path) -> None:
+    X, y = separable_windows(60)
+    names = np.array(["ice", "wet", "dry"])[y]
+    clf = LSTMClassifier(hidden_sizes=(6,), epochs=2, patience=None).fit(X, names)
+    assert clf.classes_.tolist() == ["dry", "ice", "wet"]
+    assert set(clf.predict(X)) <= {"dry", "ice", "wet"}
+    clf.save(tmp_path / "m")
+    back = load_model(tmp_path / "m")
+    assert back.classes_.tolist() == ["dry", "ice", "wet"]
+    np.testing.assert_array_equal(back.predict(X), clf.predict(X))
+    two = LSTMClassifier(hidden_sizes=(6,), epochs=1, patience=None).fit(X, np.where(y == 1, 2, y))
+    assert two.classes_.tolist() == [0, 2] and two.classes_.dtype == np.int64
+    assert two.predict_proba(X[:3]).shape == (3, 2)
+    with pytest.raises(ValueError, match="Unknown label type"):
+        LSTMClassifier(epochs=1).fit(X, y + 0.5)
+
+
+def test_prediction_leaves_state_unchanged_and_copies_work() -> None:
+    import copy
+    import pickle
+
+    from sklearn.base import clone
+
+    X, y = separable_windows(40)
+    clf = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None).fit(X, y)
+    before = dict(clf.__dict__)
+    p = clf.predict_proba(X)  # builds the ONNX Runtime session
+    assert clf.__dict__ == before and clf._inference_cache.session is not None
+    for other in (pickle.loads(pickle.dumps(clf)), copy.deepcopy(clf)):
+        assert other._inference_cache.session is None
+        np.testing.assert_array_equal(other.predict_proba(X), p)
+    assert clone(clf).get_params() == clf.get_params()
+    assert not hasattr(clone(clf), "network_")

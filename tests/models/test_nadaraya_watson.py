@@ -12,12 +12,13 @@ from statsmodels.nonparametric.kernel_regression import KernelReg
 
 from roadsurface._io import OutputExistsError
 from roadsurface.data.channels import CHANNEL_NAMES
-from roadsurface.models.nadaraya_watson import (
+from roadsurface.models.neighbors import BACKENDS
+from roadsurface.models.neighbors.nadaraya_watson import (
     KERNELS,
     NadarayaWatsonClassifier,
     NadarayaWatsonRegressor,
+    nominal_mu,
 )
-from roadsurface.models.neighbors import BACKENDS
 from roadsurface.models.persistence import ModelFileError, load_model, load_npz
 from roadsurface.models.tuning_nw import (
     plot_tuning,
@@ -207,14 +208,48 @@ def test_classifier_contract_table_5_8_proba_explain(tmp_path):
     assert clf.save(tmp_path / "nw", force=True) == size
 
 
-def test_classifier_default_mu_is_nominal_and_proba_can_differ_from_table_5_8():
+def test_nominal_mu_follows_table_5_8_and_proba_can_differ_from_it():
     X = np.array([[0.0], [0.0001], [2.0]])
-    clf = NadarayaWatsonClassifier(bandwidth=1.0, n_neighbors=2).fit(X, [0, 2, 1])
+    s = np.array([0, 2, 1])
+    np.testing.assert_array_equal(nominal_mu(s), [0.1, 0.9, 0.5])
+    clf = NadarayaWatsonClassifier(bandwidth=1.0, n_neighbors=2).fit(X, s, mu=nominal_mu(s))
     assert clf.predict_mu([[0.00005]])[0] == pytest.approx(0.5, abs=1e-6)  # (0.1 + 0.9) / 2
     assert clf.predict([[0.00005]]).tolist() == [1]  # Table 5.8: wet
     assert clf.predict_proba([[0.00005]])[0, 1] == 0.0  # no wet neighbour
+    assert clf.classes_.tolist() == [0, 1, 2]
     with pytest.raises(ValueError, match="row 1 is 3"):
-        clf.fit(X, [0, 3, 1])
+        clf.fit(X, [0, 3, 1], mu=[0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="row 1 is 3"):
+        nominal_mu([0, 3, 1])
+
+
+def test_without_mu_the_classifier_is_the_kernel_weighted_vote(tmp_path):
+    X = np.array([[0.0], [0.0001], [2.0], [2.1]])
+    clf = NadarayaWatsonClassifier(bandwidth=1.0, n_neighbors=2).fit(X, [0, 2, 1, 1])
+    proba = clf.predict_proba([[0.00005], [2.05]])
+    np.testing.assert_allclose(proba, [[0.5, 0.0, 0.5], [0.0, 1.0, 0.0]], atol=1e-9)
+    assert clf.predict([[0.00005], [2.05]]).tolist() == [0, 1]  # tie: the first class; no Table 5.8
+    with pytest.raises(ValueError, match="fitted without mu"):
+        clf.predict_mu([[0.0]])
+    # any labels scikit-learn accepts; classes_ are the sorted distinct labels
+    names = np.array(["ice", "dry", "wet", "wet"])
+    clf.fit(X, names, run_ids=["a", "a", "b", "b"])
+    assert clf.classes_.tolist() == ["dry", "ice", "wet"]
+    assert clf.predict([[2.05]]).tolist() == ["wet"]
+    assert clf.explain([[2.05]])["y"].tolist() == ["wet", "wet"]
+    clf.add([[9.0]], ["slush"])
+    assert clf.classes_.tolist() == ["dry", "ice", "slush", "wet"]
+    assert clf.predict([[9.1]]).tolist() == ["slush"]
+    with pytest.raises(ValueError, match="fitted without mu"):
+        clf.add([[9.0]], ["ice"], mu=[0.1])
+    clf.save(tmp_path / "vote")
+    back = load_model(tmp_path / "vote")
+    assert back.classes_.tolist() == clf.classes_.tolist()
+    Q = [[0.0], [2.0], [9.0]]
+    np.testing.assert_array_equal(back.predict(Q), clf.predict(Q))
+    np.testing.assert_array_equal(back.predict_proba(Q), clf.predict_proba(Q))
+    with pytest.raises(ValueError, match="Unknown label type: continuous"):
+        clf.fit(X, [0.1, 0.5, 0.7, 0.9])
 
 
 def test_add_counts_at_the_next_query_without_refit():
@@ -299,8 +334,22 @@ def test_empty_neighbourhood_is_an_error_or_nan():
     compact = NadarayaWatsonRegressor(bandwidth=0.5, n_neighbors=2, kernel="epanechnikov").fit(X, [1.0, 2.0])
     with pytest.raises(ValueError, match="zero epanechnikov kernel weight"):
         compact.predict([[3.0]])
-    clf = NadarayaWatsonClassifier(bandwidth=0.2, radius=0.5, n_neighbors=None, on_empty="nan").fit(X, [0, 2])
-    assert clf.predict([[0.1], [9.0]]).tolist() == [0, -1]
+    # the classifier: no estimate at 9.0 (Algorithm 3), yet predict stays in classes_
+    for fit_mu in (None, [0.1, 0.9]):
+        clf = NadarayaWatsonClassifier(bandwidth=0.2, radius=0.5, n_neighbors=None, on_empty="nan")
+        clf.fit(X, [0, 2], mu=fit_mu)
+        Q = [[0.1], [9.0], [1.1]]
+        assert clf.has_estimate(Q).tolist() == [True, False, True]
+        assert clf.predict(Q).tolist() == [0, 0, 2]  # no estimate: the most frequent label (tie: first)
+        assert clf.predict(Q, no_estimate=-1).tolist() == [0, -1, 2]  # the evaluation's NO_ESTIMATE
+        assert np.isnan(clf.predict_proba(Q)[1]).all()
+        with pytest.raises(ValueError, match="1 of 3 queries"):
+            clf.set_params(on_empty="raise").predict(Q)
+    labels = NadarayaWatsonClassifier(bandwidth=0.2, radius=0.5, n_neighbors=None, on_empty="nan")
+    labels.fit(X, ["a", "b"])
+    assert labels.predict([[9.0]], no_estimate="none").tolist() == ["none"]
+    assert labels.predict([[9.0]], no_estimate=-1).tolist() == [-1]
+    assert reg.has_estimate([[0.1], [5.0]]).tolist() == [True, False]
 
 
 # ----------------------------------------------------------------- tuning

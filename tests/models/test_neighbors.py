@@ -123,6 +123,27 @@ def test_hnsw_agrees_with_exact_on_a_small_set():
     assert BACKENDS["hnsw"].exact is False
 
 
+def test_hnsw_is_a_faiss_graph_with_the_options_mapped():
+    import sys
+
+    import faiss
+
+    X, Q = _data(n=500, d=10, nq=20, seed=4)
+    b = make_backend("hnsw", *X.shape, M=12, ef_construction=64, ef_search=48, seed=3,
+                     project=False).build(TrainingStore(X))
+    assert isinstance(b._index, faiss.IndexHNSWFlat) and b._index.ntotal == len(X)
+    assert b._index.hnsw.efConstruction == 64 and b.ef == 48 and b.M == 12
+    assert b.n_components_ == 10  # project=False: the graph is on the centred rows
+    d, i = b.kneighbors(Q, 5)
+    # every returned distance is exact (float64), sorted by (distance, index)
+    np.testing.assert_array_equal(d, np.stack([exact_sqdist(X[r], q) for r, q in zip(i, Q, strict=True)]))
+    assert np.all(np.diff(d, axis=1) >= 0)
+    assert "hnswlib" not in sys.modules  # no C++ extension of its own (FAISS ships wheels)
+    assert make_backend("hnsw", *X.shape, ef=48, ef_search=48).ef == 48
+    with pytest.raises(ValueError, match="ef=10 and its alias ef_search=20 differ"):
+        make_backend("hnsw", *X.shape, ef=10, ef_search=20)
+
+
 def test_bad_k_and_unknown_backend():
     X, Q = _data(n=20, d=3, nq=2)
     b = make_backend("brute", *X.shape).build(TrainingStore(X))
@@ -138,7 +159,9 @@ def test_bad_k_and_unknown_backend():
 
 def test_auto_rule_and_neighbourhood_container():
     assert choose_backend(1000, 15) == "brute"
-    assert choose_backend(36000, 150) == "ivf"
+    assert choose_backend(36000, 150) == "ivf"  # the size rule's candidate; build_backend checks it prunes
+    tiny = make_backend("ivf", 30, 3).build(TrainingStore(np.arange(90.0).reshape(30, 3)))
+    assert tiny.predicted_cost(10) == np.inf  # too few rows to judge
     nb = Neighbourhoods.from_lists([np.array([1.0, 2.0]), np.array([]), np.array([0.5])],
                                    [np.array([3, 1]), np.array([], dtype=np.int64), np.array([7])])
     assert nb.counts().tolist() == [2, 0, 1]
@@ -194,6 +217,10 @@ def test_ivf_is_exact_and_prunes_most_points():
     assert b.full_distances_.shape == (len(Q),)
     assert np.median(b.full_distances_) < 0.05 * len(X)
     assert b.full_distances_.min() >= 10
+    # the work counts behind auto's check: full distances <= tested points <= all points
+    assert np.array_equal(b.work_[:, 0], b.full_distances_)
+    assert np.all(b.work_[:, 0] <= b.work_[:, 1]) and np.all(b.work_[:, 1] <= len(X))
+    assert np.all(b.work_[:, 2] >= b.n_cells_ * b.n_components_)  # the centre distances at least
     for j in (0, 17):  # single queries: the same answers
         dj, ij = b.kneighbors(Q[j : j + 1], 10)
         np.testing.assert_array_equal(ij[0], ref_i[j])

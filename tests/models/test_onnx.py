@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from roadsurface._io import OutputExistsError
-from roadsurface.models.lstm import LSTMClassifier, LSTMRegressor
+from roadsurface.models.neural import LSTMClassifier, LSTMRegressor
 from roadsurface.models.onnx_export import export_onnx, onnx_session
 
 
@@ -75,3 +75,34 @@ def test_export_command(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "exists" in res.output
     res = CliRunner().invoke(app, ["export", str(tmp_path / "missing"), "--out", str(tmp_path / "x.onnx")])
     assert res.exit_code == 2 and "not a saved model" in " ".join(res.output.split())
+
+
+def test_exporter_and_estimators_do_not_import_each_other(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import roadsurface.models.onnx_export\n"
+        "assert not any(m.startswith('roadsurface.models.neural') for m in sys.modules), 'exporter imports neural'\n"
+        "import roadsurface.models.neural\n"
+        "del sys.modules['roadsurface.models.onnx_export']\n"
+        "import numpy as np\n"
+        "from roadsurface.models.neural import LSTMClassifier\n"
+        "LSTMClassifier(hidden_sizes=(3,), epochs=1, patience=None).fit(np.zeros((6, 2, 3)), [0, 1] * 3)\n"
+        "assert 'roadsurface.models.onnx_export' not in sys.modules, 'fit imports the exporter'\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+
+
+def test_export_from_plain_spec(tmp_path: Path) -> None:
+    X, y = _windows(30)
+    clf = LSTMClassifier(hidden_sizes=(5,), epochs=1, patience=None).fit(X, np.array(["a", "b", "c"])[y])
+    spec = clf.lstm_spec()
+    assert spec.hidden_sizes == (5,) and spec.classes == ("a", "b", "c")
+    assert isinstance(spec.head_weight, np.ndarray) and spec.layers[0][0].shape == (20, 15)
+    sess = onnx_session(export_onnx(spec, tmp_path / "s.onnx"))
+    np.testing.assert_allclose(sess.run(None, {"windows": X})[0], clf.predict_proba(X), atol=1e-6)
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "s.onnx")).metadata_props}
+    assert meta["classes"] == "a,b,c"

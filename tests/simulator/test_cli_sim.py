@@ -8,7 +8,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from roadsurface.cli import app
-from roadsurface.data.runs import read_runs
+from roadsurface.data.run_folders import read_runs
 from roadsurface.simulator.vehicle import default_vehicle
 
 CATALOG = """run_id,split,surface,maneuver,target_speed_kmh,duration_s
@@ -44,15 +44,15 @@ def test_simulate_writes_runs_refuses_overwrite_and_plots(tmp_path: Path) -> Non
     assert several.exit_code == 2 and "--run-id" in several.output
 
 
-def test_unstable_runs_exit_3_and_the_rest_are_written(tmp_path: Path) -> None:
-    """A car with absurdly light wheels goes unstable at 1 ms steps; the failure names the run."""
+def test_unstable_runs_exit_1_and_the_rest_are_written(tmp_path: Path) -> None:
+    """A car with absurdly light wheels goes unstable at 1 ms steps; the failure names the run (exit 1: the work failed)."""
     doc = json.loads(json.dumps(default_vehicle().to_dict()))
     doc["wheels"]["spin_inertia_rear_kgm2"] = 1e-4
     car = tmp_path / "car.json"
     car.write_text(json.dumps(doc), encoding="utf-8")
     res = CliRunner().invoke(app, ["simulate", "--catalog", str(_catalog(tmp_path)), "--vehicle", str(car),
                                    "--out", str(tmp_path / "o"), "--only", "tiny_dry_dlc"])
-    assert res.exit_code == 3
+    assert res.exit_code == 1
     assert "tiny_dry_dlc" in res.output and "unstable" in res.output
 
 

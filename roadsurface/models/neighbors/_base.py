@@ -286,6 +286,10 @@ class NeighborBackend(ABC):
     #: limit BLAS to one thread for every batch (FAISS nests its bundled BLAS
     #: inside its own OpenMP loop; two levels of threads on two cores thrash)
     blas_single_always: bool = False
+    #: how ``backend="auto"`` chose this backend: ``{"name", "reason",
+    #: "ivf_cost"}`` (set by :func:`roadsurface.models.neighbors.build_backend`;
+    #: None for a backend asked for by name)
+    auto_choice: dict[str, Any] | None = None
 
     def __init__(self, **options: Any) -> None:
         self.options = dict(options)

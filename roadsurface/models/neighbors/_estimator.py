@@ -27,6 +27,7 @@ count).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Self
@@ -34,12 +35,14 @@ from typing import Any, Self
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
+from scipy.sparse import issparse
 from sklearn.base import BaseEstimator
-from sklearn.exceptions import NotFittedError
+from sklearn.exceptions import DataConversionWarning, NotFittedError
+from sklearn.utils.multiclass import check_classification_targets
 
 from ...data.channels import CHANNEL_NAMES
 from ..persistence import ModelFileError, check_channels, load_npz, save_model, save_npz
-from . import NeighborBackend, Neighbourhoods, TrainingStore, check_backend_name, make_backend
+from . import NeighborBackend, Neighbourhoods, TrainingStore, build_backend, check_backend_name
 
 TRAIN_FILE = "train.npz"
 
@@ -59,22 +62,35 @@ def as_features(X: npt.ArrayLike, what: str = "X") -> tuple[np.ndarray, tuple[in
 
     Returns the 2-D array (float32 kept, anything else float64) and the shape
     of one sample (``(W, C)`` or ``(d,)``). Raises ``ValueError`` naming the
-    first non-finite value.
+    first non-finite value. As scikit-learn's ``check_array``: sparse input is
+    refused (``TypeError``), as are complex numbers; an object array is
+    converted to float64 when every entry is a number (``TypeError`` or
+    ``ValueError`` from NumPy otherwise).
     """
+    if issparse(X):
+        raise TypeError(f"{what} is a sparse matrix: sparse input is not supported; "
+                        "pass a dense array (X.toarray())")
     arr = np.asarray(X)
-    if arr.dtype == object or not (
+    if np.iscomplexobj(arr):
+        raise ValueError(f"Complex data not supported: {what} has dtype {arr.dtype}")
+    if arr.dtype == object:
+        arr = arr.astype(np.float64)  # TypeError/ValueError naming a non-number entry
+    if not (
         np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
         or arr.dtype == bool
     ):
         raise ValueError(f"{what} must be numeric, got dtype {arr.dtype}")
     if arr.ndim not in (2, 3):
+        hint = (" Reshape your data: array.reshape(-1, 1) for a single feature or "
+                "array.reshape(1, -1) for a single sample.") if arr.ndim < 2 else ""
         raise ValueError(
-            f"{what} must be windows (n, W, C) or features (n, d), got shape {arr.shape}"
+            f"{what} must be windows (n, W, C) or features (n, d), got shape {arr.shape}.{hint}"
         )
     if arr.dtype != np.float32:
         arr = arr.astype(np.float64)
     if arr.shape[1:] and min(arr.shape[1:]) == 0:
-        raise ValueError(f"{what} has an empty feature axis, shape {arr.shape}")
+        raise ValueError(f"{what} has an empty feature axis: 0 feature(s) (shape={arr.shape}) "
+                         "while a minimum of 1 is required.")
     bad = ~np.isfinite(arr)
     if bad.any():
         pos = tuple(int(i) for i in np.argwhere(bad)[0])
@@ -87,7 +103,7 @@ def as_features(X: npt.ArrayLike, what: str = "X") -> tuple[np.ndarray, tuple[in
             f"first at {where}: {arr[pos]}"
         )
     shape = tuple(int(s) for s in arr.shape[1:])
-    return np.ascontiguousarray(arr.reshape(arr.shape[0], -1)), shape
+    return np.ascontiguousarray(arr.reshape(arr.shape[0], int(np.prod(shape)))), shape
 
 
 def as_vector(
@@ -111,6 +127,41 @@ def as_vector(
     return arr
 
 
+def target_array(y: npt.ArrayLike | None, what: str = "y") -> np.ndarray:
+    """``y`` as an array; a column vector ``(n, 1)`` is raveled with scikit-learn's warning."""
+    if y is None:
+        raise ValueError(f"this estimator requires y to be passed, but the target {what} is None")
+    arr = np.asarray(y)
+    if arr.ndim == 2 and arr.shape[1] == 1:
+        warnings.warn(
+            "A column-vector y was passed when a 1d array was expected. Please change the "
+            "shape of y to (n_samples, ), for example using ravel().",
+            DataConversionWarning, stacklevel=3,
+        )
+        arr = arr.ravel()
+    return arr
+
+
+def class_labels(y: npt.ArrayLike | None, n: int, what: str = "y") -> np.ndarray:
+    """Class labels of ``n`` samples: any labels scikit-learn classifiers accept.
+
+    Continuous targets are refused (``Unknown label type: continuous``, from
+    scikit-learn's ``check_classification_targets``). Object arrays become a
+    plain NumPy dtype (saved models hold no object arrays): their own type
+    when all entries share one (ints, strings), else strings.
+    """
+    arr = target_array(y, what)
+    if arr.ndim != 1 or arr.shape[0] != n:
+        raise ValueError(f"{what} must have shape ({n},), got {arr.shape}")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+        raise ValueError(f"{what} contains a non-finite label")
+    check_classification_targets(arr)
+    if arr.dtype == object:
+        plain = np.asarray(arr.tolist())
+        arr = plain if plain.dtype != object and plain.ndim == 1 else arr.astype(str)
+    return arr
+
+
 class InstanceModel(BaseEstimator):  # type: ignore[misc]
     """Base class: stored windows + metadata + a neighbour-search backend.
 
@@ -127,6 +178,8 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
     backend: str
     backend_options: dict[str, Any] | None
     feature_names: Sequence[str] | None
+    #: ``backend_.auto_choice`` read from a saved model, used by the next build
+    _saved_backend_choice: Any = None
 
     # ------------------------------------------------------------------ fit
     def _check_common_params(self) -> None:
@@ -158,7 +211,8 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         if n < 1:
             raise ValueError("X has no training samples")
         if self.n_neighbors is not None and self.n_neighbors > n:
-            raise ValueError(f"n_neighbors={self.n_neighbors} is larger than the {n} training samples")
+            raise ValueError(f"n_neighbors={self.n_neighbors} is larger than the {n} training samples "
+                             f"(n_samples={n})")
         self.feature_names_ = self._resolve_feature_names(shape)
         self.input_shape_ = shape
         self.n_features_in_ = int(X2.shape[1])
@@ -166,8 +220,11 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         self._meta = {k: TrainingStore(np.asarray(v)[:, None]) for k, v in targets.items()}
         self._meta["run_id"] = TrainingStore(self._run_ids(run_ids, n)[:, None])
         self._meta["time"] = TrainingStore(self._times(times, n)[:, None])
-        self.backend_ = make_backend(self.backend, n, X2.shape[1], **(self.backend_options or {}))
-        self.backend_.build(self._store)
+        # "auto" checks on the data that the ivf index prunes (neighbors.build_backend);
+        # a loaded model reuses the choice saved with it instead of measuring again.
+        saved, self._saved_backend_choice = getattr(self, "_saved_backend_choice", None), None
+        self.backend_ = build_backend(self.backend, self._store, n_neighbors=self.n_neighbors,
+                                      choice=saved, **(self.backend_options or {}))
 
     @staticmethod
     def _run_ids(run_ids: npt.ArrayLike | None, n: int) -> np.ndarray:
@@ -193,7 +250,9 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         X2, shape = as_features(X, what)
         if shape != self.input_shape_ and (X2.shape[1] != self.n_features_in_ or len(shape) == len(self.input_shape_)):
             raise ValueError(
-                f"{what} has samples of shape {shape} but the model was fitted on {self.input_shape_}"
+                f"{what} has {X2.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input: {what} has samples of shape {shape} but "
+                f"the model was fitted on {self.input_shape_}"
             )
         return X2
 
@@ -258,7 +317,11 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
             self._meta["run_id"] = TrainingStore(old.astype(ids.dtype))
         start, stop = self._store.append(X2)
         for k, v in targets.items():
-            self._meta[k].append(np.asarray(v)[:, None])
+            v = np.asarray(v)
+            old = self._meta[k].data
+            if v.dtype.kind == "U" and old.dtype.kind == "U" and v.dtype.itemsize > old.dtype.itemsize:
+                self._meta[k] = TrainingStore(old.astype(v.dtype))  # widen fixed-width string labels
+            self._meta[k].append(v[:, None])
         self._meta["run_id"].append(ids[:, None])
         self._meta["time"].append(self._times(times, m)[:, None])
         self.backend_.on_add(start, stop)
@@ -333,6 +396,7 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
             "dtype": str(self._store.dtype),
             "targets": list(self._targets),
             "arrays": TRAIN_FILE,
+            **({"backend_choice": dict(self.backend_.auto_choice)} if self.backend_.auto_choice else {}),
         }
 
     def _save_arrays(self, folder: Path) -> None:
@@ -371,8 +435,12 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         check_channels(doc, list(expected), folder)
         model = cls(**cfg)
         model._check_params()
+        # what backend="auto" chose at fit (absent in older files: measured again, same data)
+        model._saved_backend_choice = doc.get("backend_choice")
+        targets = cls._saved_targets(doc, folder)
+        model._targets = targets
         arrays = load_npz(Path(folder) / doc.get("arrays", TRAIN_FILE))
-        missing = [k for k in ("X", "run_ids", "times", *cls._targets) if k not in arrays]
+        missing = [k for k in ("X", "run_ids", "times", *targets) if k not in arrays]
         if missing:
             raise ModelFileError(f"{folder}/{TRAIN_FILE}: missing arrays {missing}")
         X = arrays["X"]
@@ -381,11 +449,16 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
             raise ModelFileError(
                 f"{folder}/{TRAIN_FILE}: X has shape {X.shape}, model.json says {n} samples of {shape}"
             )
-        for k in (*cls._targets, "run_ids", "times"):
+        for k in (*targets, "run_ids", "times"):
             if arrays[k].shape != (n,):
                 raise ModelFileError(f"{folder}/{TRAIN_FILE}: {k} has shape {arrays[k].shape}, expected ({n},)")
         model._restore(arrays, shape)
         return model
+
+    @classmethod
+    def _saved_targets(cls, doc: dict[str, Any], folder: Path) -> tuple[str, ...]:
+        """The target arrays a saved model holds (the class's ``_targets``; see the NW classifier)."""
+        return tuple(cls._targets)
 
     def _restore(self, arrays: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
         targets = {k: arrays[k] for k in self._targets}
@@ -404,7 +477,7 @@ class SingleTargetModel(InstanceModel):
 
     def _targets_of(self, y: npt.ArrayLike, n: int) -> dict[str, np.ndarray]:
         """The stored target arrays for labels ``y`` of ``n`` samples."""
-        return {"y": as_vector(y, n, "y")}
+        return {"y": as_vector(target_array(y), n, "y")}
 
     def fit(
         self, X: npt.ArrayLike, y: npt.ArrayLike,

@@ -63,11 +63,13 @@ def _heap_replace_root(hd: Any, hi: Any, d: float, i: int) -> None:
 @numba.njit(inline="always")
 def _visit(q: int, i: int, row: int, centre_dist: float, point_dist: float, bound: float,
            slack: float, qp: Any, Xp: Any, qfull: Any, Xfull: Any, hd: Any, hi: Any,
-           n_full: Any) -> float:
+           work: Any) -> float:
     """Test training point ``row`` (projected row ``i``) against the heap; return the new bound.
 
-    ``n_full[q]`` counts the points that needed their full distance.
+    Counts into ``work[q]`` (see :func:`knn_cells`): a tested point, the
+    projected terms summed, and a full distance when it gets one.
     """
+    work[q, 1] += 1
     gap = centre_dist - point_dist
     if gap * gap - slack > bound:
         return bound
@@ -80,9 +82,11 @@ def _visit(q: int, i: int, row: int, centre_dist: float, point_dist: float, boun
             t = np.float64(qp[q, jj]) - np.float64(Xp[i, jj])
             s += t * t
         if s - slack > bound:
+            work[q, 2] += stop
             return bound
         j = stop
-    n_full[q] += 1
+    work[q, 2] += p
+    work[q, 0] += 1
     e = 0.0
     for jj in range(Xfull.shape[1]):
         t = np.float64(Xfull[row, jj]) - qfull[q, jj]
@@ -95,7 +99,7 @@ def _visit(q: int, i: int, row: int, centre_dist: float, point_dist: float, boun
 @numba.njit(cache=True, nogil=True, parallel=True)
 def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, offsets: Any,
               centres: Any, radius: Any, point_dist: Any, cell_of_row: Any, n_clustered: int,
-              n_first: int, out_d: Any, out_i: Any, n_full: Any) -> None:
+              n_first: int, skip: Any, out_d: Any, out_i: Any, work: Any) -> None:
     """The ``m = out_d.shape[1]`` nearest training rows of every query, sorted by (distance, row).
 
     Parameters (all C-contiguous)
@@ -112,8 +116,15 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
     point_dist : (n,) float64, ``|x - c|`` to the point's own centre
     cell_of_row : (n_rows,) int64, the cell of each original row (used for the tail)
     n_first : number of nearest cells visited first (they set a tight bound early)
+    skip : (nq, 2) int64, original rows ``skip[q, 0] <= row < skip[q, 1]`` are left out
+        of query ``q``'s search (a held-out block; ``[0, 0]``: none). Used by
+        ``IVFBackend.predicted_cost`` to query training rows as if unseen.
     out_d, out_i : (nq, m) results, exact float64 squared distances and rows
-    n_full : (nq,) int64, zeros; set to the number of full distances computed per query
+    work : (nq, 3) int64, zeros; per query the kernel adds up its work: ``[:, 0]`` full
+        distances computed, ``[:, 1]`` points tested against the bounds (the points
+        of the cells that were not skipped, and the tail), ``[:, 2]`` projected
+        coordinate terms summed (partial distances and the ``C * p`` of the
+        centre distances). ``IVFBackend.work_cost`` converts them to a cost.
     """
     # One loop body for every query, shared among numba's threads. (Keep it in
     # one function: measured 3.5x slower when the body was a separate jitted
@@ -130,6 +141,7 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
                 t = np.float64(qp[q, j]) - np.float64(centres[c, j])
                 s += t * t
             cdist[c] = np.sqrt(s)
+        work[q, 2] += n_cells * p
         # the n_first nearest cells, by insertion into a short sorted list
         nf = min(n_first, n_cells)
         first = np.full(nf, -1, dtype=np.int64)
@@ -149,6 +161,7 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
         hd = np.full(m, np.inf)
         hi = np.full(m, np.int64(Xfull.shape[0]), dtype=np.int64)
         bound = np.inf
+        lo, hi_row = skip[q, 0], skip[q, 1]
         for r in range(nf + n_cells):
             if r < nf:
                 c = first[r]
@@ -160,12 +173,17 @@ def knn_cells(qp: Any, qfull: Any, slack: Any, Xp: Any, Xfull: Any, rows: Any, o
             if gap > 0.0 and gap * gap - sl > bound:
                 continue
             for i in range(offsets[c], offsets[c + 1]):
-                bound = _visit(q, i, rows[i], cdist[c], point_dist[i], bound, sl, qp, Xp, qfull,
-                               Xfull, hd, hi, n_full)
+                row = rows[i]
+                if lo <= row < hi_row:
+                    continue
+                bound = _visit(q, i, row, cdist[c], point_dist[i], bound, sl, qp, Xp, qfull,
+                               Xfull, hd, hi, work)
         for i in range(n_clustered, n):
             row = rows[i]
+            if lo <= row < hi_row:
+                continue
             bound = _visit(q, i, row, cdist[cell_of_row[row]], point_dist[i], bound, sl, qp, Xp,
-                           qfull, Xfull, hd, hi, n_full)
+                           qfull, Xfull, hd, hi, work)
         # heap -> sorted by (distance, row): m is small, insertion sort
         for a in range(1, m):
             da, ia = hd[a], hi[a]

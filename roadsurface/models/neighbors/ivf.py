@@ -11,7 +11,7 @@ Build
     k-means (FAISS) with ``n_cells`` centres on the projections; every point
     stored with its cell, grouped cell by cell, and its distance to its centre.
 
-Query (per query, in parallel over a batch)
+Query (per query, in parallel over a batch of more than 8 queries)
     Visit the ``n_first`` nearest cells first, then the others, keeping a
     max-heap of the ``m = k + extra`` best full float64 squared distances.
     A cell, a point, or a point after each block of principal directions is
@@ -30,6 +30,16 @@ Exactness
     candidates can be among the k nearest and the answer is certified.
     Otherwise (exact ties at the k-th distance) the query is rescanned exactly.
 
+Does it prune?
+    The bounds skip most points only on data with structure (smooth windows,
+    clusters). On independent random values in 150 dimensions every point
+    survives the cell and point bounds and most of its projected terms are
+    summed: about 20x brute force's cost per batched query. The kernel counts
+    its work per query (:attr:`IVFBackend.work_`), and
+    :meth:`IVFBackend.predicted_cost` turns the counts of held-out training
+    rows into a cost relative to brute force; ``backend="auto"`` keeps the
+    index only where that is low (:func:`roadsurface.models.neighbors.build_backend`).
+
 Points given to :meth:`add` are assigned to their nearest centre and searched
 as a tail (no cell bound, only the point bounds) until the tail grows past a
 quarter of the grouped points; then the grouping is rebuilt with the same
@@ -39,6 +49,8 @@ centres. Radius neighbourhoods use the FAISS range search of
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -46,12 +58,47 @@ import numpy as np
 from ._base import (
     F64,
     I64,
+    SMALL_BATCH,
     TrainingStore,
     screening_bound,
 )
 from .projected import ProjectedBackend
 
 EPS64 = float(np.finfo(np.float64).eps)
+
+#: Cost model of :meth:`IVFBackend.work_cost`, in units of one batched
+#: brute-force query (``n * d`` float32 BLAS terms), fitted to batched timings
+#: of ``ivf`` and ``brute`` on random, clustered and road-like windows with and
+#: without noise (docs/nw.md): one partial-distance term of the kernel
+#: (blocked, a branch per block) costs as much as ``PARTIAL_TERM_COST`` BLAS
+#: terms, a contiguous term (query projection, centre and full distances)
+#: ``CONTIGUOUS_TERM_COST``, a point tested against the bounds ``VISIT_COST * d``.
+PARTIAL_TERM_COST = 25.0
+CONTIGUOUS_TERM_COST = 15.0
+VISIT_COST = 1.5
+
+
+@contextlib.contextmanager
+def _one_numba_thread(active: bool) -> Iterator[None]:
+    """Run numba's parallel kernels on one thread inside the block (when ``active``).
+
+    A batch of up to :data:`._base.SMALL_BATCH` queries is too little work to
+    share, and waking the other threads on a busy machine cost more than the
+    search: one query took 16-20 ms with two threads and 0.36 ms with one on
+    the simulated runs while other processes kept both cores busy
+    (``benchmarks/bench_nw.py --auto``).
+    """
+    if not active:
+        yield
+        return
+    import numba
+
+    prev = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
 
 
 def default_cells(n: int) -> int:
@@ -91,6 +138,10 @@ class IVFBackend(ProjectedBackend):
         points survived the lower bounds and needed their full distance.
     n_fallbacks : int
         Queries rescanned exactly because the certificate failed (ties).
+    work_ : ndarray of int64, shape (n_queries, 3)
+        For each query of the last :meth:`kneighbors` call: full distances,
+        points tested against the bounds, projected terms summed (see
+        :func:`._ivf_kernels.knn_cells`).
 
     Examples
     --------
@@ -198,26 +249,100 @@ class IVFBackend(ProjectedBackend):
         qs, qq = project_queries(Q, self._centre, self._P)
         return qs, screening_bound(qq, qs.shape[1], self._pp_max, factor=4.0)
 
-    def _kneighbors(self, Q: F64, k: int) -> tuple[F64, I64]:
+    def _kernel(self, Q: F64, m: int, skip: I64 | None = None,
+                parallel: bool | None = None) -> tuple[F64, I64, I64]:
+        """The kernel's ``m`` best candidates per query: ``(kernel sqdist, rows, work)``.
+
+        ``parallel``: share the queries among numba's threads (None: unless
+        the batch is small, at most :data:`._base.SMALL_BATCH` queries).
+        """
         from ._ivf_kernels import knn_cells
 
         X = self._require().data
-        n, dim = X.shape
-        m = min(n, k + self.extra)
         nq = len(Q)
-        qs, slack = self._prep(Q)
         cand_d = np.empty((nq, m))
         cand = np.empty((nq, m), dtype=np.int64)
-        n_full = np.zeros(nq, dtype=np.int64)
-        knn_cells(qs, Q, slack, self._xp.data, X, self._rows, self._offsets, self._centres,
-                  self._radius, self._point_dist, self._cell_of_row, self._n_clustered,
-                  self.n_first, cand_d, cand, n_full)
-        self.full_distances_ = n_full
+        work = np.zeros((nq, 3), dtype=np.int64)
+        if skip is None:
+            skip = np.zeros((nq, 2), dtype=np.int64)
+        with _one_numba_thread(nq <= SMALL_BATCH if parallel is None else not parallel):
+            qs, slack = self._prep(Q)
+            knn_cells(qs, Q, slack, self._xp.data, X, self._rows, self._offsets, self._centres,
+                      self._radius, self._point_dist, self._cell_of_row, self._n_clustered,
+                      self.n_first, np.ascontiguousarray(skip, dtype=np.int64), cand_d, cand, work)
+        return cand_d, cand, work
+
+    def _kneighbors(self, Q: F64, k: int) -> tuple[F64, I64]:
+        X = self._require().data
+        n, dim = X.shape
+        m = min(n, k + self.extra)
+        cand_d, cand, self.work_ = self._kernel(Q, m)
+        self.full_distances_ = self.work_[:, 0]
         # Outside the m candidates every point is at least the m-th kernel
         # distance away (pruned ones strictly more); the kernel's sums and
         # exact_sqdist's differ by rounding only, at most 2 d eps64 relative.
-        lower = cand_d[:, m - 1] * (1.0 - 4.0 * dim * EPS64) if m < n else np.full(nq, np.inf)
+        lower = cand_d[:, m - 1] * (1.0 - 4.0 * dim * EPS64) if m < n else np.full(len(Q), np.inf)
         return self._refine_certified(Q, k, cand, lower)
+
+    # -- does it prune? ----------------------------------------------------
+    def work_cost(self, work: np.ndarray) -> F64:
+        """Predicted cost of each query from its kernel counts, in batched brute-force queries.
+
+        ``work`` is a :attr:`work_` array. The model (constants above) is
+        ``(25 partial + 15 contiguous terms + 1.5 d tested points) / (n d)``,
+        the contiguous terms being the query's projection (``d p``), its
+        distances to the ``C`` centres (``C p``) and the full distances
+        (``d`` each): 1 means as slow as brute force on a batch of queries.
+        Road windows cost 0.1-0.5; random data without structure, where the
+        bounds skip almost nothing, about 20.
+        """
+        n, d = self._require().data.shape
+        p = self._xp.data.shape[1]
+        centre = self.n_cells_ * p
+        partial = work[:, 2] - centre
+        contiguous = d * p + centre + work[:, 0] * d  # projection, centre and full distances
+        units = PARTIAL_TERM_COST * partial + CONTIGUOUS_TERM_COST * contiguous + VISIT_COST * d * work[:, 1]
+        return np.asarray(units / float(n * d), dtype=np.float64)
+
+    def predicted_cost(self, k: int, n_sample: int = 32, holdout: float = 1 / 64,
+                       first: int = 8, clear: float = 4.0) -> float:
+        """Mean predicted cost of a K-nearest query relative to brute force (:meth:`work_cost`).
+
+        Counts the kernel's work (deterministic, no timing) for ``n_sample``
+        evenly spaced training rows used as queries, each searched *without*
+        the block of ``holdout * n`` rows centred on it. Training sets are
+        usually stored run by run (sliding windows in time order), so the
+        block holds the query's own run and the query looks like a window of
+        an unseen run, which is farther from its neighbours than a training
+        row from its own (3x the K-th distance on the benchmark's windows) and
+        costs the search more; on data without that order it only drops a
+        few rows. The first ``first`` queries decide alone when their mean
+        cost is ``clear`` times above or below 1 (random data: one batch of 8).
+        Fewer than ``4 (k + extra)`` rows: ``inf``.
+        """
+        X = self._require().data
+        n = X.shape[0]
+        m = k + self.extra
+        if n < 4 * m:  # too few rows to hold any out: brute force suits such a set anyway
+            return float("inf")
+        h = int(min(max(1, round(holdout * n)), n - m))
+        rows = np.unique(np.linspace(0, n - 1, min(n, n_sample)).round().astype(np.int64))
+        step = max(1, len(rows) // max(1, first))
+        early = np.zeros(len(rows), dtype=bool)
+        early[::step] = True  # the first batch spread over the whole set
+        costs: list[F64] = []
+        mean = 0.0
+        for part in (rows[early], rows[~early]):
+            if not part.size:
+                continue
+            lo = np.clip(part - h // 2, 0, n - h)
+            _, _, work = self._kernel(np.ascontiguousarray(X[part], dtype=np.float64), m,
+                                      np.stack([lo, lo + h], axis=1), parallel=True)
+            costs.append(self.work_cost(work))
+            mean = float(np.mean(np.concatenate(costs)))
+            if mean > clear or mean < 1.0 / clear:
+                break
+        return mean
 
 
 __all__ = ["IVFBackend", "default_cells"]

@@ -12,6 +12,12 @@ share of each class.
 
 Example of Sec. 4.1: with Table 4.1 (:data:`roadsurface.models.examples.TABLE_4_1`)
 and K = 5 the query (240, 250) is Blue.
+
+Labels are any that scikit-learn classifiers accept (ints, strings, bools;
+``classes_`` holds them sorted). Because ``predict`` breaks vote ties by the
+nearest member while ``predict_proba`` is the plain vote share, the two agree
+except on ties (scikit-learn's ``check_classifiers_train`` assumes they always
+agree; see tests/models/test_sklearn_neighbors.py).
 """
 
 from __future__ import annotations
@@ -24,9 +30,9 @@ import numpy.typing as npt
 import pandas as pd
 from sklearn.base import ClassifierMixin, RegressorMixin
 
-from .neighbors import Neighbourhoods
-from .neighbors._estimator import SingleTargetModel
-from .persistence import register_model
+from ..persistence import register_model
+from ._base import Neighbourhoods
+from ._estimator import SingleTargetModel, class_labels
 
 
 class _KNNBase(SingleTargetModel):
@@ -104,14 +110,7 @@ class KNNClassifier(ClassifierMixin, _KNNBase):  # type: ignore[misc]
     """
 
     def _targets_of(self, y: npt.ArrayLike, n: int) -> dict[str, np.ndarray]:
-        arr = np.asarray(y)
-        if arr.ndim != 1 or arr.shape[0] != n:
-            raise ValueError(f"y must have shape ({n},), got {arr.shape}")
-        if arr.dtype == object:
-            arr = arr.astype(str)
-        if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
-            raise ValueError("y contains a non-finite label")
-        return {"y": arr}
+        return {"y": class_labels(y, n)}
 
     def _store_training(
         self, X2: np.ndarray, shape: tuple[int, ...], targets: dict[str, np.ndarray],
@@ -127,11 +126,6 @@ class KNNClassifier(ClassifierMixin, _KNNBase):  # type: ignore[misc]
         self, X: npt.ArrayLike, targets: dict[str, np.ndarray],
         run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
     ) -> None:
-        labels, old = targets["y"], self._meta["y"].data
-        if labels.dtype.kind == "U" and old.dtype.kind == "U" and labels.dtype.itemsize > old.dtype.itemsize:
-            from .neighbors import TrainingStore
-
-            self._meta["y"] = TrainingStore(old.astype(labels.dtype))
         super()._append(X, targets, run_ids, times)
         self._update_classes()
 

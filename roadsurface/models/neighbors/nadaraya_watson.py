@@ -30,8 +30,13 @@ Neighbourhood ``N(z)``
 
 A query with no point in its neighbourhood, or whose neighbours all have zero
 kernel weight (compact kernels, all neighbours at ``distance >= sigma``), has
-no estimate. With ``on_empty="raise"`` (default) prediction raises a
-``ValueError`` naming the queries; with ``on_empty="nan"`` they get NaN.
+no estimate (Algorithm 3: no neighbour inside the threshold, no estimate).
+With ``on_empty="raise"`` (default) prediction raises a ``ValueError`` naming
+the queries; with ``on_empty="nan"`` estimates (``predict`` of the regressor,
+``predict_mu``, ``predict_proba``) are NaN there, :meth:`_NWBase.has_estimate`
+says which queries have one, and the classifier's ``predict`` still returns a
+label of ``classes_`` (the most frequent training label) unless asked for a
+marker, ``predict(X, no_estimate=-1)``.
 
 Numerics: Gaussian weights are computed relative to the nearest neighbour,
 ``exp(-(d_i^2 - d_min^2) / (2 sigma^2))``, which leaves eq. 4.9 unchanged but
@@ -49,10 +54,10 @@ import numpy.typing as npt
 import pandas as pd
 from sklearn.base import ClassifierMixin, RegressorMixin
 
-from ..data.surfaces import N_SURFACES, NOMINAL_MU, MuToSurface, Surface
-from .neighbors import Neighbourhoods
-from .neighbors._estimator import InstanceModel, SingleTargetModel, as_vector
-from .persistence import register_model
+from ...data.surfaces import N_SURFACES, NOMINAL_MU, MuToSurface, Surface
+from ..persistence import ModelFileError, register_model
+from ._base import Neighbourhoods
+from ._estimator import InstanceModel, SingleTargetModel, as_vector, class_labels, target_array
 
 Kernel = Callable[[np.ndarray], np.ndarray]
 
@@ -180,6 +185,20 @@ class _NWBase(InstanceModel):
             out.append((s, nb, w, empty))
         return out
 
+    def has_estimate(self, X: npt.ArrayLike) -> np.ndarray:
+        """Which queries have a Nadaraya-Watson estimate (never raises, whatever ``on_empty``).
+
+        A query has none when its neighbourhood is empty (Algorithm 3: no
+        training point inside the radius) or all its neighbours have zero
+        kernel weight (compact kernels).
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+        """
+        parts = [~empty for _, _, _, empty in self._weighted(X)]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=bool)
+
     def _empty_error(self, empty_idx: np.ndarray, nq: int) -> ValueError:
         shown = ", ".join(str(int(i)) for i in empty_idx[:10]) + (" ..." if empty_idx.size > 10 else "")
         if self.radius is not None and self.n_neighbors is None:
@@ -265,14 +284,15 @@ class NadarayaWatsonRegressor(RegressorMixin, _NWBase, SingleTargetModel):  # ty
         A kernel of Table 4.2: uniform, triangular, epanechnikov (parabolic),
         quartic (biweight), triweight, gaussian, cosine, logistic.
     backend : str, default "auto"
-        Neighbour search: auto, heap, brute, faiss, sklearn, hnsw
+        Neighbour search: auto, heap, brute, faiss, pca, ivf, sklearn, hnsw
         (:mod:`roadsurface.models.neighbors`).
     backend_options : dict or None
         Keyword arguments of the backend (e.g. ``{"ef": 128}`` for hnsw).
     feature_names : list of str or None
         Input channel names saved with the model (default: Table 5.1's 15).
     on_empty : {"raise", "nan"}, default "raise"
-        What a query without neighbours gets.
+        What a query without an estimate gets: a ``ValueError``, or NaN
+        (:meth:`has_estimate` tells which queries have one).
 
     Attributes
     ----------
@@ -303,39 +323,75 @@ class NadarayaWatsonRegressor(RegressorMixin, _NWBase, SingleTargetModel):  # ty
         return self._aggregate(X, "y")
 
 
+def nominal_mu(surfaces: npt.ArrayLike) -> np.ndarray:
+    """Each surface's nominal friction coefficient (0.1 ice, 0.5 wet, 0.9 dry).
+
+    ``clf.fit(X, s, mu=nominal_mu(s))`` is Sec. 5.3's classifier on labels
+    without measured mu (what ``fit(X, s)`` without ``mu`` did before it
+    became the kernel-weighted vote).
+    """
+    s = np.asarray(surfaces)
+    return NadarayaWatsonClassifier._surfaces_and_mu(s, None, len(s) if s.ndim else -1)["mu"]
+
+
 @register_model("nadaraya_watson_classifier")
 class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
     """Road-surface classifier of Sec. 5.3: NW estimate of mu, then Table 5.8.
 
-    The regression target is the friction coefficient ``mu``; the predicted
-    ``mu`` maps to a surface with Table 5.8's lookup (``mu < 0.4`` ice,
-    ``< 0.7`` wet, else dry; boundaries configurable). ``predict_proba`` is
-    the share of kernel weight carried by the neighbours of each surface; it
-    can disagree with :meth:`predict` (neighbours half ice and half dry give
-    ``mu = 0.5``: *wet* by Table 5.8, with zero wet weight), because
-    :meth:`predict` follows the thesis.
+    Two ways to fit, chosen by ``fit``'s ``mu``:
+
+    * **with** ``mu`` (Sec. 5.3, what the evaluation does): the regression
+      target is the friction coefficient ``mu``; the predicted ``mu``
+      (:meth:`predict_mu`) maps to a surface with Table 5.8's lookup
+      (``mu < 0.4`` ice, ``< 0.7`` wet, else dry; boundaries configurable).
+      ``y`` must be surfaces 0, 1, 2 and ``classes_`` is ``[0, 1, 2]``, every
+      surface the lookup can give, whichever surfaces the training set has.
+      ``predict_proba`` is the share of kernel weight carried by the
+      neighbours of each surface; it can disagree with :meth:`predict`
+      (neighbours half ice and half dry give ``mu = 0.5``: *wet* by Table
+      5.8, with zero wet weight), because :meth:`predict` follows the thesis.
+    * **without** ``mu`` (any labels scikit-learn classifiers accept: ints,
+      strings, bools; this is how scikit-learn's ``check_estimator`` fits):
+      there is no friction coefficient to regress, so eq. 4.9 estimates each
+      class's indicator instead. ``classes_`` is the sorted distinct labels,
+      ``predict_proba`` the share of kernel weight of each class's
+      neighbours and ``predict`` its most probable class (ties: the first in
+      ``classes_``); ``predict_mu`` is unavailable and ``mu_boundaries``
+      unused. For surfaces without measured mu, ``mu=nominal_mu(y)`` gives
+      Sec. 5.3's estimate on the nominal values.
+
+    A query without an estimate (``on_empty="nan"``, e.g. an empty radius
+    neighbourhood; Algorithm 3) gets the most frequent training label from
+    :meth:`predict` (so that predictions stay in ``classes_``), or the marker
+    given as ``predict(X, no_estimate=...)``, e.g. -1 as the evaluation
+    counts "no estimate"; :meth:`has_estimate` tells which queries have one.
 
     Parameters
     ----------
     bandwidth, n_neighbors, radius, kernel, backend, backend_options, feature_names, on_empty
         As :class:`NadarayaWatsonRegressor` (defaults: Sec. 5.3's sigma = 0.505, K = 10).
     mu_boundaries : (float, float), default (0.4, 0.7)
-        Ice/wet and wet/dry boundaries of Table 5.8.
+        Ice/wet and wet/dry boundaries of Table 5.8 (used when fitted with ``mu``).
 
     Attributes
     ----------
     classes_ : ndarray
-        ``[0, 1, 2]`` (ice, wet, dry; :class:`roadsurface.data.Surface`).
+        ``[0, 1, 2]`` (ice, wet, dry; :class:`roadsurface.data.Surface`) when
+        fitted with ``mu``, else the sorted distinct training labels.
 
     Examples
     --------
     >>> X = np.array([[0.0], [0.1], [1.0], [1.1], [2.0], [2.1]])
-    >>> clf = NadarayaWatsonClassifier(bandwidth=0.2, n_neighbors=2).fit(X, [0, 0, 1, 1, 2, 2])
-    >>> clf.predict([[0.05], [2.05]]).tolist()
+    >>> clf = NadarayaWatsonClassifier(bandwidth=0.2, n_neighbors=2)
+    >>> clf.fit(X, [0, 0, 1, 1, 2, 2], mu=[0.1, 0.12, 0.5, 0.52, 0.9, 0.88]).predict([[0.05], [2.05]]).tolist()
     [0, 2]
+    >>> clf.fit(X, ["ice", "ice", "wet", "wet", "dry", "dry"]).predict([[0.05], [2.05]]).tolist()
+    ['ice', 'dry']
     """
 
-    _targets = ("surface", "mu")
+    #: stored targets with ``mu`` (Sec. 5.3); fitted without ``mu``: ``("y",)``
+    _targets: tuple[str, ...] = ("surface", "mu")
+    _VOTE_TARGETS: tuple[str, ...] = ("y",)
 
     def __init__(
         self,
@@ -365,43 +421,72 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
             raise ValueError(f"mu_boundaries must be two numbers (ice/wet, wet/dry), got {b!r}")
         return MuToSurface(float(b[0]), float(b[1]))
 
+    @property
+    def _uses_mu(self) -> bool:
+        """Fitted with ``mu`` (Sec. 5.3: eq. 4.9 on mu, then Table 5.8)."""
+        return "mu" in self._targets
+
     @staticmethod
     def _surfaces_and_mu(y: npt.ArrayLike, mu: npt.ArrayLike | None, n: int) -> dict[str, np.ndarray]:
-        """The stored targets ``surface`` and ``mu`` (default: each surface's nominal mu)."""
-        ys = np.asarray(y)
+        """The stored targets ``surface`` and ``mu`` (mu None: each surface's nominal mu)."""
+        ys = target_array(y)
         if ys.ndim != 1 or ys.shape[0] != n:
             raise ValueError(f"y must have shape ({n},), got {ys.shape}")
         if not (np.issubdtype(ys.dtype, np.integer) or (
             np.issubdtype(ys.dtype, np.floating) and np.all(np.isfinite(ys)) and np.all(ys == np.round(ys))
         )):
-            raise ValueError(f"y must be integer surface labels 0 (ice), 1 (wet), 2 (dry), got dtype {ys.dtype}")
+            raise ValueError(f"with mu, y must be integer surface labels 0 (ice), 1 (wet), 2 (dry) "
+                             f"(Table 5.8 maps mu to them), got dtype {ys.dtype}")
         ys = ys.astype(np.int64)
         bad = (ys < 0) | (ys >= N_SURFACES)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"y must be surface labels 0 (ice), 1 (wet), 2 (dry); row {i} is {ys[i]}")
+            raise ValueError(f"with mu, y must be surface labels 0 (ice), 1 (wet), 2 (dry); row {i} is {ys[i]}")
         if mu is None:
-            table = np.array([NOMINAL_MU[Surface(s)] for s in range(N_SURFACES)])
-            mu_arr = table[ys]
+            mu_arr = np.array([NOMINAL_MU[Surface(i)] for i in range(N_SURFACES)])[ys]
         else:
-            mu_arr = as_vector(mu, n, "mu")
+            mu_arr = as_vector(target_array(mu, "mu"), n, "mu")
         return {"surface": ys, "mu": mu_arr}
+
+    def _store_training(
+        self, X2: np.ndarray, shape: tuple[int, ...], targets: dict[str, np.ndarray],
+        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
+    ) -> None:
+        super()._store_training(X2, shape, targets, run_ids, times)
+        self._update_classes()
+
+    def _update_classes(self) -> None:
+        if self._uses_mu:
+            self.classes_ = np.arange(N_SURFACES, dtype=np.int64)
+            self._codes = self._meta_col("surface").astype(np.int64)
+        else:
+            self.classes_, self._codes = np.unique(self._meta_col("y"), return_inverse=True)
+
+    @classmethod
+    def _saved_targets(cls, doc: dict[str, Any], folder: Any) -> tuple[str, ...]:
+        targets = tuple(doc.get("targets") or cls._targets)
+        if targets not in (cls._targets, cls._VOTE_TARGETS):
+            raise ModelFileError(f"{folder}: targets {list(targets)} are not those of a "
+                                 f"{cls.__name__} ({list(cls._targets)} or {list(cls._VOTE_TARGETS)})")
+        return targets
 
     def fit(
         self, X: npt.ArrayLike, y: npt.ArrayLike, mu: npt.ArrayLike | None = None,
         run_ids: npt.ArrayLike | None = None, times: npt.ArrayLike | None = None,
     ) -> NadarayaWatsonClassifier:
-        """Store training windows with their surfaces and friction coefficients.
+        """Store training windows with their labels (and friction coefficients).
 
         Parameters
         ----------
         X : array of shape (n, W, C) or (n, d)
             Training windows.
-        y : array of int, shape (n,)
-            Surfaces (0 ice, 1 wet, 2 dry).
+        y : array of shape (n,)
+            With ``mu``: surfaces (0 ice, 1 wet, 2 dry). Without: any class labels.
         mu : array of float, shape (n,), optional
-            Friction coefficient, the regression target (Sec. 5.3). Default:
-            each surface's nominal mu (0.1, 0.5, 0.9).
+            Friction coefficient, the regression target of Sec. 5.3 (then
+            ``predict`` is Table 5.8 of the estimate). Without it the model
+            is the kernel-weighted vote over the labels ``y`` (class
+            docstring); ``mu=nominal_mu(y)`` uses the nominal 0.1, 0.5, 0.9.
         run_ids, times : arrays, optional
             Provenance for :meth:`explain`.
 
@@ -409,13 +494,13 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
         -------
         self
         """
-        self._fit_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
-        self.classes_ = np.arange(N_SURFACES, dtype=np.int64)
+        if mu is None:
+            self._targets = self._VOTE_TARGETS
+            self._fit_samples(X, lambda n: {"y": class_labels(y, n)}, run_ids, times)
+        else:
+            self._targets = type(self)._targets
+            self._fit_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
         return self
-
-    def _restore(self, arrays: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
-        self.classes_ = np.arange(N_SURFACES, dtype=np.int64)
-        super()._restore(arrays, shape)
 
     def add(
         self, X: npt.ArrayLike, y: npt.ArrayLike, mu: npt.ArrayLike | None = None,
@@ -423,45 +508,99 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
     ) -> NadarayaWatsonClassifier:
         """Append training windows; they count at the next query (no refit).
 
+        A model fitted with ``mu`` takes surfaces (``mu`` default: their
+        nominal values); one fitted without takes labels only (new labels
+        join ``classes_``).
+
         Returns
         -------
         self
         """
-        self._add_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
+        self._check_fitted()
+        if self._uses_mu:
+            self._add_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
+        else:
+            if mu is not None:
+                raise ValueError("this model was fitted without mu (a vote over its labels); "
+                                 "add labels only, or refit with mu")
+            self._add_samples(X, lambda n: {"y": class_labels(y, n)}, run_ids, times)
+        self._update_classes()
         return self
 
     def predict_mu(self, X: npt.ArrayLike) -> np.ndarray:
         """Nadaraya-Watson estimate of the friction coefficient (eq. 4.9).
 
+        Only for a model fitted with ``mu``.
+
         Returns
         -------
         ndarray of shape (n,)
         """
+        self._check_fitted()
+        if not self._uses_mu:
+            raise ValueError("this model was fitted without mu (a vote over its labels): it has no "
+                             "friction coefficient to estimate; fit with mu for Sec. 5.3's estimate")
         return self._aggregate(X, "mu")
 
-    def predict(self, X: npt.ArrayLike) -> np.ndarray:
-        """Surface of each query: Table 5.8 applied to :meth:`predict_mu`.
+    def _fallback_label(self) -> Any:
+        """The label of a query without an estimate: the most frequent training label."""
+        return self.classes_[int(np.argmax(np.bincount(self._codes, minlength=len(self.classes_))))]
+
+    def predict(self, X: npt.ArrayLike, no_estimate: Any = None) -> np.ndarray:
+        """Class of each query (fitted with ``mu``: Table 5.8 applied to :meth:`predict_mu`).
+
+        Parameters
+        ----------
+        X : array of shape (n, W, C) or (n, d)
+            Queries.
+        no_estimate : label, optional
+            What a query without an estimate gets (only with
+            ``on_empty="nan"``; ``"raise"`` raises instead). None (default):
+            the most frequent training label, so every prediction is in
+            ``classes_``. Give a marker outside ``classes_`` to see them, e.g.
+            ``-1`` (``roadsurface.evaluation.metrics.NO_ESTIMATE``: counted as
+            "none").
 
         Returns
         -------
-        ndarray of int, shape (n,)
-            0 ice, 1 wet, 2 dry (-1 for a query without an estimate when
-            ``on_empty="nan"``).
+        ndarray of shape (n,)
+            Labels of ``classes_`` (fitted with ``mu``: 0 ice, 1 wet, 2 dry).
         """
-        mu = self.predict_mu(X)
-        out = self._lookup()(np.nan_to_num(mu, nan=0.0))
-        out[np.isnan(mu)] = -1
+        self._check_fitted()
+        if self._uses_mu:
+            mu = self.predict_mu(X)
+            empty = np.isnan(mu)
+            out = self._lookup()(np.nan_to_num(mu, nan=0.0))
+        else:
+            proba = self.predict_proba(X)
+            empty = np.isnan(proba).any(axis=1)
+            out = self.classes_[np.argmax(np.nan_to_num(proba, nan=-1.0), axis=1)]
+        if empty.any():
+            if no_estimate is None:
+                out[empty] = self._fallback_label()
+            else:
+                fill = np.asarray(no_estimate).dtype
+                dtype = np.dtype(object)  # a marker of another kind (-1 among strings) stays as given
+                if (fill.kind in "SU") == (out.dtype.kind in "SU"):
+                    try:
+                        dtype = np.result_type(out.dtype, fill)
+                    except TypeError:
+                        pass
+                out = out.astype(dtype)
+                out[empty] = no_estimate
         return out
 
     def predict_proba(self, X: npt.ArrayLike) -> np.ndarray:
-        """Share of the kernel weight of each surface's neighbours.
+        """Share of the kernel weight of each class's neighbours.
 
         Returns
         -------
-        ndarray of shape (n, 3)
-            Columns ice, wet, dry; rows sum to 1 (NaN without an estimate).
+        ndarray of shape (n, n_classes)
+            Columns ``classes_`` (ice, wet, dry when fitted with ``mu``); rows
+            sum to 1 (NaN without an estimate, ``on_empty="nan"``).
         """
-        surf = self._meta_col("surface").astype(np.int64)
+        self._check_fitted()
+        codes, n_cls = self._codes, len(self.classes_)
         return self._per_query(X, lambda nb, q, w, ok: np.bincount(
-            q[ok] * N_SURFACES + surf[nb.indices[ok]], weights=w[ok], minlength=nb.n_queries * N_SURFACES,
-        ).reshape(nb.n_queries, N_SURFACES), (N_SURFACES,))
+            q[ok] * n_cls + codes[nb.indices[ok]], weights=w[ok], minlength=nb.n_queries * n_cls,
+        ).reshape(nb.n_queries, n_cls), (n_cls,))

@@ -1,0 +1,5 @@
+"""``python -m roadsurface.cli``: the same as the ``roadsurface`` command."""
+
+from . import main
+
+main()
