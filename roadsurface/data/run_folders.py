@@ -19,6 +19,7 @@ them without ``force``. A run the manifest lists is replaced only with ``force``
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -125,7 +126,24 @@ def write_runs(runs: Iterable[Run], folder: str | Path, force: bool = False) -> 
         raise RunFormatError(f"duplicate run ids: {', '.join(dup)}")
     entries = _load_manifest(out) if out.is_dir() else None  # a broken manifest stops us before any write
     check_runs_writable(out, ids, force)
+    created = _make_folder(out)
+    try:
+        return _write_into(out, runs, ids, entries)
+    except BaseException:
+        if created:  # a folder made for this write and left empty by its failure is removed
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+
+
+def _make_folder(out: Path) -> bool:
+    """Create ``out`` (and its parents); whether ``out`` itself is new."""
+    existed = out.is_dir()
     out.mkdir(parents=True, exist_ok=True)
+    return not existed
+
+
+def _write_into(out: Path, runs: list[Run], ids: list[str], entries: list[dict[str, Any]] | None) -> list[Path]:
     names = {f"{i}.parquet" for i in ids}
     if entries is None:
         keep = _adopt_existing(out, names)

@@ -43,6 +43,8 @@ from .surfaces import Surface
 FORMAT_VERSION = 1
 """Run format version this software writes and the newest it reads (run files and manifests)."""
 _RUN_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+MAX_RUN_ID_LENGTH = 200
+"""Longest run id: ``<run_id>.parquet`` and its temporary name must fit a 255-byte file name."""
 
 
 class RunFormatError(ValueError):
@@ -180,6 +182,11 @@ class RunMetadata:
             raise RunFormatError(
                 "run id (metadata key 'run_id') must be a string that starts with a letter or digit "
                 f"and holds only letters, digits and _.+-, got {_show(self.run_id)}"
+            )
+        if len(self.run_id) > MAX_RUN_ID_LENGTH:
+            raise RunFormatError(
+                f"run id {self.run_id[:40]}... is {len(self.run_id)} characters long; at most "
+                f"{MAX_RUN_ID_LENGTH} (it is also the file name, and file systems allow 255 bytes)"
             )
         pre = f"run {self.run_id}: "
         period = _number(self.sample_period_s, "sample_period_s", pre)

@@ -360,3 +360,30 @@ def test_reading_hashes_each_file_once(tmp_path, make_run, monkeypatch):
     monkeypatch.setattr(runs_mod.hashlib, "sha256", lambda *a: calls.append(1) or real(*a))
     assert len(read_runs(tmp_path)) == 5
     assert len(calls) == 5
+
+
+def test_an_overlong_run_id_is_refused_before_any_folder_is_made(tmp_path):
+    """`import --run-id <300 chars>` printed Errno 36 and left an empty --out folder (review finding 17)."""
+    from roadsurface.data.channels import CHANNEL_NAMES
+    from roadsurface.data.run_metadata import MAX_RUN_ID_LENGTH
+
+    with pytest.raises(RunFormatError, match=f"characters long; at most {MAX_RUN_ID_LENGTH}"):
+        RunMetadata("r" * 300)
+    t = np.arange(30) * 0.1
+    pd.DataFrame({"time": t, **{c: np.full(30, 0.2) for c in CHANNEL_NAMES}}).to_csv(tmp_path / "g.csv", index=False)
+    res = CliRunner().invoke(app, ["import", str(tmp_path / "g.csv"), "--out", str(tmp_path / "out"),
+                                   "--surface", "dry", "--run-id", "r" * 300])
+    assert res.exit_code == 2 and "characters long" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_failed_first_write_leaves_no_empty_folder(tmp_path, monkeypatch, make_run):
+    import roadsurface.data.run_folders as folders
+
+    def boom(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(folders, "_write_manifest", boom)
+    with pytest.raises(OSError, match="No space left"):
+        folders.write_runs([make_run("a")], tmp_path / "new")
+    assert not (tmp_path / "new").exists()
