@@ -55,7 +55,7 @@ def pendulum_cmd(
     and the Nadaraya-Watson estimator of Sec. 4.4, and scores both on the 490
     test estimates from the initial state [0, 0.05, 0, 0]. RMSE is in newtons.
 
-    Example: ``roadsurface pendulum --quick --out results/pendulum``
+    Example: roadsurface pendulum --quick --out results/pendulum
     """
     from .._io import atomic_dir, check_output_dir
     from ..pendulum.datasets import DataConfig
