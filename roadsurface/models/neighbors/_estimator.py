@@ -225,6 +225,10 @@ class InstanceModel(BaseEstimator):  # type: ignore[misc]
         saved, self._saved_backend_choice = getattr(self, "_saved_backend_choice", None), None
         self.backend_ = build_backend(self.backend, self._store, n_neighbors=self.n_neighbors,
                                       choice=saved, **(self.backend_options or {}))
+        self._update_classes()
+
+    def _update_classes(self) -> None:
+        """Derive ``classes_`` from the stored targets (classifiers; called after every store or append)."""
 
     @staticmethod
     def _run_ids(run_ids: npt.ArrayLike | None, n: int) -> np.ndarray:

@@ -112,13 +112,6 @@ class KNNClassifier(ClassifierMixin, _KNNBase):  # type: ignore[misc]
     def _targets_of(self, y: npt.ArrayLike, n: int) -> dict[str, np.ndarray]:
         return {"y": class_labels(y, n)}
 
-    def _store_training(
-        self, X2: np.ndarray, shape: tuple[int, ...], targets: dict[str, np.ndarray],
-        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
-    ) -> None:
-        super()._store_training(X2, shape, targets, run_ids, times)
-        self._update_classes()
-
     def _update_classes(self) -> None:
         self.classes_, self._codes = np.unique(self._meta_col("y"), return_inverse=True)
 

@@ -448,13 +448,6 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
             mu_arr = as_vector(target_array(mu, "mu"), n, "mu")
         return {"surface": ys, "mu": mu_arr}
 
-    def _store_training(
-        self, X2: np.ndarray, shape: tuple[int, ...], targets: dict[str, np.ndarray],
-        run_ids: npt.ArrayLike | None, times: npt.ArrayLike | None,
-    ) -> None:
-        super()._store_training(X2, shape, targets, run_ids, times)
-        self._update_classes()
-
     def _update_classes(self) -> None:
         if self._uses_mu:
             self.classes_ = np.arange(N_SURFACES, dtype=np.int64)

@@ -118,7 +118,9 @@ def from_saved(cls: type[M], folder: Path, doc: dict[str, Any]) -> M:
     if not wpath.exists():
         raise ModelFileError(f"{wpath}: weights file missing")
     raw = wpath.read_bytes()
-    if _sha256_bytes(raw) != doc["weights"].get("sha256"):
+    # format 2 folders are verified file by file by persistence.read_model_doc; only format 1
+    # (before model.json's "files") relies on the weights' own checksum
+    if "files" not in doc and _sha256_bytes(raw) != doc["weights"].get("sha256"):
         raise ModelFileError(f"{wpath}: checksum does not match model.json (corrupt or replaced file)")
     try:
         state = load(raw)
