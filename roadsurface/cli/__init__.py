@@ -14,7 +14,7 @@ import os
 import typer
 
 from .. import __version__
-from . import data_cmds, eval_cmds, lstm_cmds, model_cmds, pendulum_cmds, sim_cmds
+from . import data_cmds, eval_cmds, lstm_cmds, model_cmds, online_cmds, pendulum_cmds, sim_cmds
 from ._common import DEBUG_ENV, RoadsurfaceGroup
 
 HELP = """Road surface (ice / wet / dry) and grip estimation from the sensors every production car has.
@@ -29,6 +29,8 @@ Examples:
   roadsurface import log.csv --out runs/ --surface wet --map yaw=AVz
   roadsurface train --model nw --runs runs/ --out models/nw
   roadsurface evaluate --model models/nw --runs runs/ --out eval/
+  roadsurface predict --model models/nw --input imported/ --out surfaces.csv
+  my_logger | roadsurface stream --model models/nw --input -   # live, one line per tick
   roadsurface reproduce --quick --out quick/     # smoke run, a few minutes
 
 \b
@@ -65,11 +67,12 @@ def _root(
         os.environ[DEBUG_ENV] = "1"
 
 
-for _module in (data_cmds, sim_cmds, eval_cmds, lstm_cmds, model_cmds, pendulum_cmds):
+for _module in (data_cmds, sim_cmds, eval_cmds, lstm_cmds, model_cmds, online_cmds, pendulum_cmds):
     _module.register(app)
 
 WORKFLOW_ORDER = ("catalog", "simulate", "import", "validate", "inspect", "plot-run", "train", "tune",
-                  "evaluate", "export", "reproduce", "pendulum")
+                  "calibrate", "evaluate", "evaluate-online", "predict", "stream", "export", "reproduce",
+                  "pendulum")
 """Subcommands in ``--help`` in the order of the workflow (sub-apps such as ``examples`` follow)."""
 app.registered_commands.sort(
     key=lambda c: WORKFLOW_ORDER.index(c.name) if c.name in WORKFLOW_ORDER else len(WORKFLOW_ORDER)

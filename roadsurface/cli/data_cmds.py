@@ -316,7 +316,9 @@ def _catalog_totals(df: pd.DataFrame) -> str:
 
 
 def catalog_cmd(
-    source: str = typer.Argument("thesis", help="thesis (the shipped Tables 5.3-5.5 catalog) or a .csv/.toml file."),
+    source: str = typer.Argument(
+        "thesis", help="thesis (the shipped Tables 5.3-5.5 catalog), transitions (surface changes during "
+                       "every maneuver) or a .csv/.toml file."),
     fmt: CatalogFormat = typer.Option(CatalogFormat.table, "--format", help="table (Rich) or csv (to stdout)."),
     split: str | None = typer.Option(None, help="Only rows of this split: trainval, train, val or test."),
 ) -> None:
@@ -325,6 +327,8 @@ def catalog_cmd(
     `--format csv` writes plain CSV to stdout (totals go to stderr), so
     `roadsurface catalog --format csv > my.csv` gives an editable catalog that
     `roadsurface catalog my.csv` reads back.
+
+    Example: roadsurface catalog transitions --split test
     """
     if split is not None and split not in SPLITS:
         fail(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")

@@ -1,4 +1,4 @@
-"""Evaluation subcommands: ``train``, ``evaluate`` and ``reproduce`` (the thesis's Chapter 5)."""
+"""Evaluation subcommands: ``train``, ``calibrate``, ``evaluate`` and ``reproduce`` (the thesis's Chapter 5)."""
 
 from __future__ import annotations
 
@@ -61,8 +61,27 @@ def _summary_table(doc: dict) -> None:  # type: ignore[type-arg]
     show_table(t)
 
 
+def _calibration_table(res: dict) -> None:  # type: ignore[type-arg]
+    from rich.table import Table
+
+    def num(x: object, fmt: str = ".4f") -> str:
+        return "-" if x is None else format(float(x), fmt)  # type: ignore[arg-type]
+
+    prev = res.get("previous")
+    t = Table(title=f"calibration on {res['n_windows']} windows of {len(res['run_ids'])} runs")
+    for col in ("", "model's own", *(["previous calibration"] if prev else []), "new calibration"):
+        t.add_column(col, no_wrap=True)
+    rows = [("temperature", "1", num(res.get("previous_temperature"), ".4g"), num(res["temperature"], ".4g")),
+            ("NLL", num(res["nll_before"]), num((prev or {}).get("nll")), num(res["nll_after"])),
+            ("ECE", num(res["ece_before"]), num((prev or {}).get("ece")), num(res["ece_after"])),
+            ("Brier", num(res["brier_before"]), num((prev or {}).get("brier")), num(res["brier_after"]))]
+    for row in rows:
+        t.add_row(*(row if prev else (row[0], row[1], row[3])))
+    show_table(t)
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``train``, ``evaluate`` and ``reproduce`` to ``app``."""
+    """Add ``train``, ``calibrate``, ``evaluate`` and ``reproduce`` to ``app``."""
 
     @app.command("reproduce")
     def reproduce_cmd(
@@ -181,6 +200,34 @@ def register(app: typer.Typer) -> None:
         except PipelineError as exc:
             fail(str(exc), EXIT_FAILED)
         say(f"saved {out} ({rec['storage_bytes']} bytes, fit {rec['train_seconds']:.2f} s)")
+
+    @app.command("calibrate")
+    def calibrate_cmd(
+        model: Path = typer.Option(..., "--model", "-m", help="A saved model folder (from `train` or `reproduce`)."),
+        runs: Path = typer.Option(..., "--runs", help="Run folder (or one .parquet) holding the runs to calibrate on."),
+        split: str | None = typer.Option(None, help="Runs to calibrate on: the model's validation runs (default: "
+                                         "the val_run_ids of its training record), 'all', or a split name such as "
+                                         "'val'. Runs the model was trained on are refused."),
+    ) -> None:
+        """Fit a saved model's probability calibration (temperature scaling) on runs it was not trained on.
+
+        Replaces calibration.json in the model folder atomically (model.json
+        re-checksummed; an interrupted write leaves the old folder) and prints
+        the temperature, NLL, ECE and Brier score before and after.
+        `train` and `reproduce` already calibrate on the validation runs;
+        use this to calibrate on other held-out runs (docs/calibration.md).
+
+        \b
+        Examples:
+          roadsurface calibrate --model models/lstm --runs runs/
+          roadsurface calibrate --model models/nw --runs held_out/ --split all
+        """
+        from ..workflows.calibrate import calibrate
+
+        with user_errors():
+            res = calibrate(model, runs, split=split, console=err_console)
+        _calibration_table(res)
+        say(f"wrote {model / 'calibration.json'} (temperature {res['temperature']:.4g})")
 
     @app.command("evaluate")
     def evaluate_cmd(

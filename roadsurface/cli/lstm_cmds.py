@@ -173,19 +173,20 @@ def export_cmd(
 ) -> None:
     """Export a saved LSTM model to ONNX for ONNX Runtime deployment.
 
-    Input 'windows' float32 (batch, 10, channels), already normalised with the
-    model's normaliser.json; output 'probabilities' (classifier) or 'outputs'
-    (regressor). With --check (default) the exported graph is run on random
-    windows and must match PyTorch to 1e-5.
+    The model's normaliser.json is folded into the graph: input 'raw_windows'
+    float32 (batch, 10, 15), the 15 channels in run-file order and units (rpm,
+    deg/s, g, Nm, deg, km/h; a model saved without a normaliser: 'windows',
+    already normalised); output 'probabilities' (classifier) or 'outputs'
+    (regressor); the file's metadata_props name the input, its units and
+    channel order (docs/lstm.md). With --check (default) the exported graph is
+    run on random windows and must match the model to 1e-5.
 
       roadsurface export models/lstm --format onnx --out lstm.onnx
     """
-    import numpy as np
-
     from .._io import check_output_file
     from ..models import load_model
     from ..models.neural import LSTMClassifier, LSTMRegressor
-    from ..models.onnx_export import INPUT_NAME, export_onnx, onnx_session
+    from ..models.onnx_export import check_onnx_export, export_onnx
 
     with user_errors():
         check_output_file(out, force)
@@ -196,11 +197,7 @@ def export_cmd(
         path = export_onnx(est, out, force=force)
     size = path.stat().st_size
     if check:
-        rng = np.random.default_rng(0)
-        x = rng.uniform(-1, 0, size=(64, est.window_, est.n_features_in_)).astype(np.float32)
-        got = onnx_session(path).run(None, {INPUT_NAME: x})[0]
-        ref = est.predict_proba(x) if isinstance(est, LSTMClassifier) else est.predict(x).reshape(len(x), -1)
-        err = float(np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref))))
+        err = check_onnx_export(path, est)
         if err > 1e-5:
             fail(f"{path}: ONNX Runtime differs from PyTorch by {err:.2e} (> 1e-5)", EXIT_FAILED)
         console.print(f"checked in ONNX Runtime: max difference {err:.1e}")

@@ -13,9 +13,11 @@ from ._common import EXIT_FAILED, err_console, fail, say, user_errors
 def simulate(
     out: Path = typer.Option(..., "--out", help="Folder to write the runs into (Parquet + manifest.json)."),
     catalog: str = typer.Option(
-        "thesis", "--catalog", help="'thesis' for the 146 runs of Tables 5.3-5.5, or a catalog CSV/TOML file."
+        "thesis", "--catalog",
+        help="'thesis' for the 146 runs of Tables 5.3-5.5, 'transitions' for surface changes during every "
+             "maneuver, or a catalog CSV/TOML file.",
     ),
-    split: str | None = typer.Option(None, "--split", help="Only rows of this split (trainval or test)."),
+    split: str | None = typer.Option(None, "--split", help="Only rows of this split (trainval, train, val or test)."),
     only: list[str] | None = typer.Option(None, "--only", help="Only this run id (repeat for several)."),
     jobs: int = typer.Option(1, "--jobs", min=1, help="Worker processes (runs are vectorised within each)."),
     noise: bool = typer.Option(False, "--noise", help="Add the default sensor-noise model (off by default)."),
@@ -26,12 +28,16 @@ def simulate(
 ) -> None:
     """Simulate a scenario catalog and write the runs (15 channels + ground truth at 10 Hz).
 
-    Each row's maneuver (Appendix A) is driven on a road of the row's mu by the
-    closed-loop driver; the runs are written in the project run format with the
-    channels of Table 5.1 in thesis units. Runs that go unstable are reported
+    Each row's maneuver (Appendix A, or plain driving) is driven on a road of
+    the row's mu, with the row's patches of other friction along the distance
+    travelled, by the closed-loop driver; the runs are written in the project
+    run format with the channels of Table 5.1 in thesis units and per-sample
+    ground truth (mu, surface, distance). Runs that go unstable are reported
     with their state and left out; the others are still written (exit code 1).
 
     Example: roadsurface simulate --catalog thesis --split test --out runs/test
+
+    Example: roadsurface simulate --catalog transitions --jobs 2 --out runs/transitions
     """
     from .._io import check_output_dir
     from ..data.catalog import Catalog

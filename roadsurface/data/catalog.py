@@ -13,17 +13,32 @@ A catalog is a table with the columns of :data:`CATALOG_COLUMNS`. Only
 * ``queries`` - the number of 10-sample windows a run gives (N - 9 for N
   samples). When given and ``duration_s`` is empty, the duration follows:
   ``(queries + 9 - 1) * 0.1`` s at 10 Hz;
-* ``seed`` - a per-row seed derived from the row index.
+* ``seed`` - a per-row seed derived from the row index;
+* ``patches`` - empty: the road has the row's ``mu`` everywhere. Otherwise
+  stretches of road with another friction, ``start-end:mu`` items separated
+  by ``;`` (e.g. ``150-300:0.1;520-inf:0.5``): friction ``mu`` from ``start``
+  (inclusive) to ``end`` (exclusive) metres of *distance travelled*, ``end``
+  may be ``inf``. The distance of a wheel is the car's odometer (the path
+  length its centre of gravity has covered since the start, so curves and
+  slides count) plus the wheel's longitudinal position relative to the centre
+  of gravity, so the front axle reaches a patch about one wheelbase before
+  the rear one. Patches must not overlap (touching is fine: ``0-100:0.1;100-
+  200:0.5``); they are kept sorted by start. ``mu`` and ``surface`` describe
+  the road outside the patches (the base friction).
 
 The thesis catalog (Tables 5.3, 5.4 and 5.5) ships with the package:
 134 train/validation runs and 12 test runs whose query counts sum to 2575.
-Catalogs are read from CSV or TOML (an array of tables named ``run``).
+The ``transitions`` catalog (:func:`roadsurface.simulator.transitions.transitions_catalog`,
+shipped as ``reference/transitions_catalog.csv``) has surface changes during
+every maneuver. Catalogs are read from CSV or TOML (an array of tables named
+``run``; there ``patches`` may also be an array of ``[start, end, mu]``).
 """
 
 from __future__ import annotations
 
 import io
 import math
+import re
 import tomllib
 from dataclasses import asdict, dataclass
 from importlib import resources
@@ -46,7 +61,13 @@ MANEUVERS: tuple[str, ...] = (
     "brake_in_turn",
     "accelerate_and_brake",
 )
-"""The ten maneuvers of Appendix A."""
+"""The ten maneuvers of Appendix A (the thesis's per-maneuver tables use exactly these)."""
+
+PLAIN_DRIVING: tuple[str, ...] = ("constant_speed", "gentle_curves", "random_inputs")
+"""Plain driving beyond Appendix A, for surface changes under ordinary driving."""
+
+ALL_MANEUVERS: tuple[str, ...] = (*MANEUVERS, *PLAIN_DRIVING)
+"""Every maneuver a catalog row may name."""
 
 SPEEDLESS_MANEUVERS = frozenset({"increasing_speed", "accelerate_and_brake"})
 """Maneuvers that start from rest and define their own speed profile."""
@@ -61,10 +82,17 @@ CATALOG_COLUMNS: tuple[str, ...] = (
     "duration_s",
     "queries",
     "seed",
+    "patches",
 )
 SPLITS = ("trainval", "train", "val", "test")
 WINDOW = 10
 SAMPLE_PERIOD_S = 0.1
+BUILTIN_CATALOGS: tuple[str, ...] = ("thesis", "transitions")
+TRANSITIONS_FILE = "transitions_catalog.csv"
+"""Names :meth:`Catalog.load` resolves to a shipped catalog instead of a file."""
+
+PatchSpec = tuple[float, float, float]
+"""One friction patch: ``(start_m, end_m, mu)`` in metres of distance travelled."""
 
 
 class CatalogError(ValueError):
@@ -99,10 +127,114 @@ class Scenario:
     duration_s: float | None
     queries: int | None
     seed: int
+    patches: tuple[PatchSpec, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return asdict(self)
+        """JSON-ready form; ``patches`` as its catalog text (``""`` when none)."""
+        d = asdict(self)
+        d["patches"] = format_patches(self.patches)
+        return d
+
+    @property
+    def lowest_mu(self) -> float:
+        """The lowest friction on the row's road (its ``mu`` or a patch's)."""
+        return min([self.mu, *(p[2] for p in self.patches)])
+
+
+_NUM = r"(\d+(?:\.\d*)?(?:[eE]\+?\d+)?|\.\d+(?:[eE]\+?\d+)?)"
+_PATCH_RE = re.compile(rf"^{_NUM}\s*-\s*({_NUM[1:-1]}|inf)\s*:\s*(\S+)$")
+
+
+def _fmt(x: float) -> str:
+    if math.isinf(x):
+        return "inf"
+    r = repr(float(x))
+    return r[:-2] if r.endswith(".0") else r
+
+
+def format_patches(patches: tuple[PatchSpec, ...] | list[PatchSpec]) -> str:
+    """Catalog text of ``patches``: ``start-end:mu`` items joined by ``;`` (exact round trip).
+
+    Example
+    -------
+    >>> format_patches(((150.0, 300.0, 0.1), (520.0, math.inf, 0.5)))
+    '150-300:0.1;520-inf:0.5'
+    """
+    return ";".join(f"{_fmt(a)}-{_fmt(b)}:{_fmt(m)}" for a, b, m in patches)
+
+
+def _check_patches(items: list[tuple[str, float, float, float]], where: str) -> tuple[PatchSpec, ...]:
+    """Range and overlap checks; ``items`` are (text, start, end, mu). Returns them sorted by start."""
+    col = f"{where}, column 'patches'"
+    for text, a, b, m in items:
+        if not (math.isfinite(a) and a >= 0.0):
+            raise CatalogError(f"{col}: item {text!r}: start {a:g} m must be a finite distance >= 0")
+        if math.isnan(b) or not b > a:
+            raise CatalogError(f"{col}: item {text!r}: end {b:g} m must exceed start {a:g} m")
+        if not (0.0 < m <= 2.0):
+            raise CatalogError(f"{col}: item {text!r}: mu {m:g} is outside (0, 2]")
+    ordered = sorted(items, key=lambda it: it[1])
+    for (t1, _, b1, _), (t2, a2, _, _) in zip(ordered, ordered[1:], strict=False):
+        if a2 < b1:
+            raise CatalogError(f"{col}: items {t1!r} and {t2!r} overlap (patches must not overlap)")
+    return tuple((a, b, m) for _, a, b, m in ordered)
+
+
+def parse_patches(value: Any, where: str = "patches") -> tuple[PatchSpec, ...]:
+    """Validate a ``patches`` cell: text ``start-end:mu;...`` or a list of ``[start, end, mu]``.
+
+    Parameters
+    ----------
+    value : str, list or None
+        The cell; blank or None means no patches.
+    where : str
+        Source and row for messages (``"my.csv, row 3"``).
+
+    Returns
+    -------
+    tuple of (start_m, end_m, mu)
+        Sorted by start.
+
+    Raises
+    ------
+    CatalogError
+        Bad syntax, ``end <= start``, a negative start, ``mu`` outside (0, 2]
+        or overlapping patches; the message names ``where``, the column and
+        the item.
+
+    Example
+    -------
+    >>> parse_patches("520-700:0.5; 150-300:0.1")
+    ((150.0, 300.0, 0.1), (520.0, 700.0, 0.5))
+    """
+    col = f"{where}, column 'patches'"
+    if _blank(value):
+        return ()
+    items: list[tuple[str, float, float, float]] = []
+    if isinstance(value, (list, tuple)):
+        for k, it in enumerate(value):
+            text = repr(it)
+            if (not isinstance(it, (list, tuple)) or len(it) != 3
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in it)):
+                raise CatalogError(f"{col}: item {k + 1} ({text}) must be [start_m, end_m, mu] numbers")
+            items.append((text, float(it[0]), float(it[1]), float(it[2])))
+        return _check_patches(items, where)
+    if not isinstance(value, str):
+        raise CatalogError(f"{col}: {value!r} is neither text 'start-end:mu;...' nor a list of [start, end, mu]")
+    for raw in value.split(";"):
+        text = raw.strip()
+        if not text:
+            raise CatalogError(f"{col}: empty item in {value!r} (items are 'start-end:mu' separated by ';')")
+        mt = _PATCH_RE.match(text)
+        if mt is None:
+            raise CatalogError(f"{col}: item {text!r} is not 'start-end:mu' (e.g. '150-300:0.1', "
+                               f"distances in m >= 0, end may be 'inf')")
+        try:
+            m = float(mt.group(3))
+        except ValueError:
+            raise CatalogError(f"{col}: item {text!r}: mu {mt.group(3)!r} is not a number") from None
+        items.append((text, float(mt.group(1)), float(mt.group(2)), m))
+    return _check_patches(items, where)
 
 
 def duration_for_queries(queries: int, window: int = WINDOW, period_s: float = SAMPLE_PERIOD_S) -> float:
@@ -130,9 +262,10 @@ def _number(v: Any, col: str, where: str, integer: bool = False) -> float | int 
     return x
 
 
-def _default_run_id(split: str, surface: str, maneuver: str, speed: float | None) -> str:
+def _default_run_id(split: str, surface: str, maneuver: str, speed: float | None, after: tuple[str, ...] = ()) -> str:
     tail = f"{int(round(speed)):03d}" if speed is not None else "na"
-    return f"{split}_{surface}_{maneuver}_{tail}"
+    changes = "".join(f"_{a}" for a in after)
+    return f"{split}_{surface}_{maneuver}_{tail}{changes}"
 
 
 def _scenario(row: dict[str, Any], index: int, where: str, lookup: MuToSurface) -> Scenario:
@@ -143,9 +276,9 @@ def _scenario(row: dict[str, Any], index: int, where: str, lookup: MuToSurface) 
     if _blank(maneuver):
         raise CatalogError(f"{where}, column 'maneuver': required")
     maneuver = str(maneuver).strip()
-    if maneuver not in MANEUVERS:
+    if maneuver not in ALL_MANEUVERS:
         raise CatalogError(
-            f"{where}, column 'maneuver': unknown maneuver {maneuver!r}; expected one of {', '.join(MANEUVERS)}"
+            f"{where}, column 'maneuver': unknown maneuver {maneuver!r}; expected one of {', '.join(ALL_MANEUVERS)}"
         )
     split = "trainval" if _blank(row.get("split")) else str(row["split"]).strip()
     if split not in SPLITS:
@@ -180,8 +313,13 @@ def _scenario(row: dict[str, Any], index: int, where: str, lookup: MuToSurface) 
     if duration is None and queries is not None:
         duration = duration_for_queries(int(queries))
     seed = _number(row.get("seed"), "seed", where, integer=True)
+    patches = parse_patches(row.get("patches"), where)
     run_id = row.get("run_id")
-    run_id = _default_run_id(split, surface.label, maneuver, speed) if _blank(run_id) else str(run_id).strip()
+    if _blank(run_id):
+        after = tuple(Surface(int(lookup(p[2]))).label for p in patches)
+        run_id = _default_run_id(split, surface.label, maneuver, speed, after)
+    else:
+        run_id = str(run_id).strip()
     return Scenario(
         run_id=run_id,
         split=split,
@@ -192,6 +330,7 @@ def _scenario(row: dict[str, Any], index: int, where: str, lookup: MuToSurface) 
         duration_s=duration,
         queries=None if queries is None else int(queries),
         seed=int(seed) if seed is not None else 1000 + index,
+        patches=patches,
     )
 
 
@@ -307,8 +446,26 @@ class Catalog:
         return cls.from_csv_text(text, "thesis")
 
     @classmethod
+    def transitions(cls) -> Catalog:
+        """Surface changes during every maneuver (``reference/transitions_catalog.csv``).
+
+        Generated by :func:`roadsurface.simulator.transitions.transitions_catalog`;
+        see that module for its design.
+        """
+        text = resources.files("roadsurface.data").joinpath(f"reference/{TRANSITIONS_FILE}").read_text()
+        return cls.from_csv_text(text, "transitions")
+
+    @classmethod
     def load(cls, name_or_path: str | Path) -> Catalog:
-        """``"thesis"`` for the shipped catalog, else a file path."""
+        """A shipped catalog by name (:data:`BUILTIN_CATALOGS`: ``"thesis"``, ``"transitions"``), else a file path.
+
+        Example
+        -------
+        >>> len(Catalog.load("transitions")) >= 60
+        True
+        """
         if str(name_or_path) == "thesis":
             return cls.thesis()
+        if str(name_or_path) == "transitions":
+            return cls.transitions()
         return cls.read(name_or_path)

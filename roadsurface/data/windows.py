@@ -31,6 +31,11 @@
 Windows need finite samples: a NaN or inf in a run's channels raises
 ``ValueError`` naming the run, the sample time and the channel (check the run
 with ``roadsurface validate``).
+
+Windows need labels only for training and scoring: ``make_windows(...,
+require_labels=False)`` also cuts runs that have no ground truth (an imported
+log without ``--surface`` / ``--mu``), labelling their windows
+:data:`UNLABELLED` (-1) and mu NaN, for prediction.
 """
 
 from __future__ import annotations
@@ -54,6 +59,8 @@ from .surfaces import MuToSurface
 NormaliseMethod = Literal["thesis", "minmax", "zscore"]
 NORMALISE_METHODS: tuple[str, ...] = ("thesis", "minmax", "zscore")
 DEFAULT_WINDOW = 10
+UNLABELLED = -1
+"""Surface label of a window whose run has no ground truth (``make_windows(..., require_labels=False)``)."""
 
 
 class Normaliser:
@@ -191,9 +198,10 @@ class WindowSet:
     window : int
         Samples per window ``W``.
     surface : ndarray of int64, shape (n_windows,)
-        Surface (Table 5.2 order) at each window's last sample.
+        Surface (Table 5.2 order) at each window's last sample
+        (:data:`UNLABELLED` where unknown, only with ``require_labels=False``).
     mu : ndarray of float64, shape (n_windows,)
-        Friction at each window's last sample.
+        Friction at each window's last sample (NaN where unknown).
     run_ids : ndarray of str, shape (n_windows,)
         The run each window comes from.
     times : ndarray of float64, shape (n_windows,)
@@ -273,11 +281,24 @@ def check_finite(
     )
 
 
+def _surface_labels(run: Run, lookup: MuToSurface | None, require: bool) -> npt.NDArray[np.int64]:
+    """The run's surface per sample; without ``require``, :data:`UNLABELLED` where nothing is known."""
+    if require or "surface" in run.data.columns or run.meta.surface is not None:
+        return run.surface_per_sample(lookup)
+    mu = run.mu_per_sample()
+    known = np.isfinite(mu)
+    out = np.full(run.n_samples, UNLABELLED, dtype=np.int64)
+    if known.any():
+        out[known] = (lookup or MuToSurface())(mu[known])
+    return out
+
+
 def make_windows(
     runs: Iterable[Run],
     normaliser: Normaliser,
     window: int = DEFAULT_WINDOW,
     lookup: MuToSurface | None = None,
+    require_labels: bool = True,
 ) -> WindowSet:
     """Cut runs into labelled windows (Section 5.1, Figure 5.2).
 
@@ -291,6 +312,13 @@ def make_windows(
         Samples per window (10 in the thesis).
     lookup : MuToSurface, optional
         Table 5.8 lookup for runs that know only mu.
+    require_labels : bool
+        True (default): a run with neither surface nor mu raises
+        :class:`~roadsurface.data.run_metadata.RunFormatError` naming it.
+        False: such a run's windows (and those at samples whose mu is NaN in
+        a run without a surface) get surface :data:`UNLABELLED` and mu NaN,
+        for prediction on unlabelled logs. A ``surface`` column or metadata
+        surface is read (and checked) as always.
 
     Returns
     -------
@@ -329,7 +357,7 @@ def make_windows(
         if n >= window:
             last = np.arange(window - 1, n)
             starts.append(offset + last - (window - 1))
-            surf.append(run.surface_per_sample(lookup)[last])
+            surf.append(_surface_labels(run, lookup, require_labels)[last])
             mu.append(run.mu_per_sample()[last])
             ids.append(np.full(last.shape[0], run.run_id))
             times.append(run.time[last])

@@ -181,3 +181,59 @@ def plot_costs(results: Mapping[str, Any], path: Path) -> Path:
     fig.suptitle("Table 5.10: costs, ours against the thesis")
     fig.tight_layout()
     return _save_png(fig, path)
+
+
+def has_calibrated_probabilities(results: Mapping[str, Any]) -> bool:
+    """Whether any model of ``results`` has calibrated probabilities (then the report draws reliability)."""
+    return any(((s.get("probability") or {}).get("calibrated")) for s in results["summary"].values())
+
+
+def plot_reliability(results: Mapping[str, Any], path: Path) -> Path:
+    """Reliability diagrams, one column per model: accuracy against confidence, before and after calibration.
+
+    Top row: per bin of the top probability, the share of windows whose top
+    surface is right (y) against their mean top probability (x); a calibrated
+    model lies on the diagonal. Bottom row: the windows per bin. Curves are
+    read from the ``probability`` sections of ``results.json``.
+    """
+    names = [n for n, s in results["summary"].items() if s.get("probability")]
+    if not names:
+        raise ValueError("no model of the results has probabilities to draw")
+    fig, axes = plt.subplots(2, len(names), figsize=(4.2 * len(names), 6.0), squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 1]}, sharex=True)
+    styles = (("raw", "model's own", "#d95f02", "o"), ("calibrated", "calibrated", "#1b9e77", "s"))
+    for j, name in enumerate(names):
+        sec = results["summary"][name]["probability"]
+        top, bottom = axes[0][j], axes[1][j]
+        top.plot([0, 1], [0, 1], color=THESIS_COLOUR, lw=1, ls="--", label="perfect calibration")
+        edges = None
+        for k, (part, label, colour, marker) in enumerate(styles):
+            scores = sec.get(part)
+            if not scores:
+                continue
+            rel = scores["reliability"]
+            edges = np.asarray(rel["edges"], dtype=float)
+            conf = np.asarray([np.nan if v is None else v for v in rel["confidence"]], dtype=float)
+            acc = np.asarray([np.nan if v is None else v for v in rel["accuracy"]], dtype=float)
+            ece = scores.get("ece")
+            top.plot(conf, acc, marker=marker, color=colour, lw=1.5,
+                     label=f"{label} (ECE {ece:.3f})" if ece is not None else label)
+            width = np.diff(edges)
+            bottom.bar(edges[:-1] + width * (0.25 + 0.5 * k), rel["count"], width=0.45 * width, color=colour)
+        cal = sec.get("calibration") or {}
+        title = model_label(name, results["models"].get(name))
+        if cal.get("method") == "temperature":
+            title += f"\ntemperature T = {cal['temperature']:.3g}"
+        top.set_title(title, fontsize=9)
+        top.set_xlim(0, 1)
+        top.set_ylim(0, 1.02)
+        top.set_ylabel("accuracy of the top surface")
+        top.grid(alpha=0.3)
+        top.legend(fontsize=8, loc="upper left")
+        bottom.set_xlabel("confidence (top probability)")
+        bottom.set_ylabel("windows")
+        if edges is not None:
+            bottom.set_xticks(edges[::2])
+    fig.suptitle("Reliability of the per-window surface probabilities (test windows)", fontsize=11)
+    fig.tight_layout()
+    return _save_png(fig, path)

@@ -14,6 +14,11 @@ Appendix B plots, the evaluated runs into ``DIR/report.md`` and
   model, as Figures 5.5-5.16 (LSTM) and 5.17-5.28 (Nadaraya-Watson);
 * ``measurements_<run>.png`` - the 15 channels of each test run against time
   (Appendix B, drawn by :func:`roadsurface.data.plots.plot_run`);
+* probabilities: expected calibration error, Brier score and log loss of each
+  model's per-window probabilities, before and after the model folder's
+  calibration, per-surface recall and macro F1, and ``reliability.png`` (the
+  reliability diagrams, drawn when some model has calibrated probabilities;
+  docs/calibration.md);
 * a closing note: each model's overall figures, and for every run where a
   model falls short of the thesis, how its errors fall and what the run has
   that training lacked.
@@ -40,10 +45,12 @@ from ..data.runs import Run  # noqa: E402
 from ..data.surfaces import Surface  # noqa: E402
 from .figures import (  # noqa: E402
     atomic_plot,
+    has_calibrated_probabilities,
     plot_accuracy_bars,
     plot_confusion,
     plot_costs,
     plot_pie,
+    plot_reliability,
 )
 from .formatting import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label  # noqa: E402
 from .machine import describe  # noqa: E402
@@ -55,6 +62,7 @@ LINEAR_GRIP_SHARE = 0.8
 """A run whose peak acceleration stays under this share of a road's mu (in g) never nears that road's grip limit."""
 REPORT_FILE = "report.md"
 FIGURES_DIR = "figures"
+RELIABILITY_FIGURE = "reliability.png"
 PlotRun = Callable[[Run, Path], Any]
 
 
@@ -213,6 +221,77 @@ def table_5_10(results: Mapping[str, Any]) -> str:
             lambda t: "-"),
     ]
     return _table(header, rows)
+
+
+def _num_cell(x: float | None, digits: int = 3) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _before_after(sec: Mapping[str, Any], key: str) -> str:
+    raw = (sec.get("raw") or {}).get(key)
+    cal = (sec.get("calibrated") or {}).get(key)
+    return _num_cell(raw) + ("" if sec.get("calibrated") is None else f" -> {_num_cell(cal)}")
+
+
+def table_probability(results: Mapping[str, Any]) -> str:
+    """Probability metrics per model: ECE, Brier score, log loss, raw -> calibrated; '' when none has any."""
+    rows = []
+    for name, s in results["summary"].items():
+        sec = s.get("probability")
+        if not sec:
+            continue
+        raw = sec["raw"]
+        cal = sec.get("calibration") or {}
+        if cal.get("method") == "temperature":
+            where = f"{cal.get('n_windows', 0)} windows of {len(cal.get('run_ids') or [])} runs"
+            temp = f"{cal['temperature']:.3g} ({where})"
+        else:
+            temp = "-" if sec.get("calibrated") is None else "none"
+        windows = f"{raw['windows']}" + (f" ({raw['no_estimate']} without estimate)" if raw["no_estimate"] else "")
+        rows.append([model_label(name, results["models"][name]), windows, _before_after(sec, "ece"),
+                     _before_after(sec, "brier"), _before_after(sec, "log_loss"),
+                     _before_after(sec, "mean_confidence"), temp])
+    if not rows:
+        return ""
+    header = ["Model", "Windows", "ECE", "Brier score", "Log loss", "Mean confidence", "Temperature (fitted on)"]
+    return _table(header, rows)
+
+
+def table_recall(results: Mapping[str, Any]) -> str:
+    """Per-surface recall and macro F1 of every model's predicted surfaces; '' for older results."""
+    rows = []
+    for name, s in results["summary"].items():
+        if "recall" not in s:
+            continue
+        rec = s["recall"] or {}
+        rows.append([model_label(name, results["models"][name]),
+                     *(fmt_pct(rec.get(k)) for k in ("ice", "wet", "dry")), _num_cell(s.get("macro_f1"))])
+    if not rows:
+        return ""
+    return _table(["Model", "Recall ice", "Recall wet", "Recall dry", "Macro F1"], rows)
+
+
+def probability_section(results: Mapping[str, Any], reliability_figure: bool) -> list[str]:
+    """The report's lines on probabilities and calibration (empty when no model has any)."""
+    probs = table_probability(results)
+    recall = table_recall(results)
+    if not probs and not recall:
+        return []
+    lines = ["## Probabilities and calibration", ""]
+    if recall:
+        lines += ["Recall is the share of each surface's test queries classified as that surface; macro F1 "
+                  "the mean F1 over the surfaces present.", "", recall, ""]
+    if probs:
+        lines += [
+            "How well the per-window probabilities match observed frequencies on the test queries "
+            "(docs/calibration.md): expected calibration error over 10 equal-width bins of the top "
+            "probability (0 is perfect), multi-class Brier score (0 to 2) and log loss (lower is better). "
+            "`a -> b` is the model's own probabilities, then after the temperature of its folder's "
+            "calibration.json (fitted on validation runs, never on these).", "", probs, "",
+        ]
+    if reliability_figure:
+        lines += [f"![Reliability diagrams](figures/{RELIABILITY_FIGURE})", ""]
+    return lines
 
 
 def _training_coverage(results: Mapping[str, Any]) -> dict[str, Any]:
@@ -392,6 +471,9 @@ def write_report(
         for r in run_list:
             jobs.append((f"pie {name} {r['run_id']}", partial(
                 plot_pie, r, name, lab, figs / f"pie_{_safe(name)}_{_safe(r['run_id'])}.png")))
+    reliability = has_calibrated_probabilities(results)
+    if reliability:
+        jobs.append(("reliability", partial(plot_reliability, results, figs / RELIABILITY_FIGURE)))
     if runs is not None and plot_run is not None:
         for r in draw_runs:
             draw = partial(_call_plot_run, plot_run, runs[r["run_id"]])
@@ -406,13 +488,15 @@ def write_report(
             bar.update(task, description=desc)
             written.append(job())
             bar.advance(task)
-    text = render_markdown(results, draw_runs)
+    text = render_markdown(results, draw_runs, reliability)
     write_text(report_path, text, force=True)
     return ReportFiles(report=report_path, figures=written)
 
 
-def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[str, Any]] = ()) -> str:
-    """The report's Markdown text; figure links point into ``figures/``."""
+def render_markdown(
+    results: Mapping[str, Any], measured_runs: Sequence[Mapping[str, Any]] = (), reliability_figure: bool = False,
+) -> str:
+    """The report's Markdown text; figure links point into ``figures/`` (``reliability.png`` when drawn)."""
     names = list(results["summary"])
     cfg = results.get("config", {})
     title = ("Road surface classification: reproduction of the thesis's Chapter 5" if cfg.get("catalog")
@@ -456,6 +540,7 @@ def render_markdown(results: Mapping[str, Any], measured_runs: Sequence[Mapping[
     ]
     for name in names:
         lines += [f"![{model_label(name, results['models'][name])}](figures/confusion_{_safe(name)}.png)", ""]
+    lines += probability_section(results, reliability_figure)
     lines += ["## Predicted surfaces per test run (Figures 5.5-5.28)", ""]
     for name in names:
         lines += [f"### {model_label(name, results['models'][name])}", ""]

@@ -23,7 +23,16 @@ Schema (version 1; every number in SI units: seconds, bytes)::
                mean_predict_seconds_batched,  # per query, one batched call over all queries
                timed_queries, confusion_matrix,
                thesis: {...} | null,           # Table 5.10's figures of the thesis's model
-               thesis_same_runs: {runs, correct, queries, accuracy, all_thesis_runs} | null}
+               thesis_same_runs: {runs, correct, queries, accuracy, all_thesis_runs} | null,
+               recall: {ice, wet, dry},        # per-surface recall (null: no windows of it)
+               macro_f1,                       # over the surfaces present
+               probability: {                  # only for a model with predict_proba (probability.py)
+                 n_bins,
+                 raw: {windows, no_estimate, ece, brier, log_loss, mean_confidence, accuracy,
+                       reliability: {edges, confidence, accuracy, count}},
+                 calibrated: {...same...} | null,   # after the model folder's calibration.json
+                 calibration: {method, temperature, class_prior, n_windows, nll_before,
+                               nll_after, run_ids, source} | null}}
       },
       "failures": {run_id: message},   # simulations that failed (not evaluated)
       "timings": {stage: seconds}      # wall time of each pipeline stage
@@ -55,6 +64,7 @@ import numpy.typing as npt
 from .. import __version__
 from .._io import read_json, read_npz, sha256_file, write_json, write_npz
 from ..data.surfaces import SURFACE_NAMES
+from ..models.calibration import Calibration
 from .metrics import (
     DRASTICALLY_DIFFERENT_MANEUVERS,
     accuracy_excluding,
@@ -62,6 +72,7 @@ from .metrics import (
     per_run_scores,
     pooled_accuracy,
 )
+from .probability import classification_scores, probability_summary
 from .reference import ThesisReference, load_reference, run_title, thesis_model_key
 
 SCHEMA = "roadsurface.results"
@@ -116,13 +127,17 @@ class ModelEvaluation:
     storage_bytes : int, optional
         Bytes of the saved model folder.
     proba : array, shape (n, 3), optional
-        Class probabilities.
+        Class probabilities (columns ice, wet, dry), the model's own.
     times : array of float, shape (n,), optional
         Time of each query's last sample in its run.
     hyperparameters, extra : dict
         Recorded in ``models``.
     model_dir : str, optional
         Where the model was saved.
+    proba_calibrated : array, shape (n, 3), optional
+        ``proba`` after ``calibration``.
+    calibration : Calibration, optional
+        The model folder's calibration (``calibration.json``).
     """
 
     name: str
@@ -139,6 +154,8 @@ class ModelEvaluation:
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
     model_dir: str | None = None
+    proba_calibrated: npt.NDArray[np.float64] | None = None
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         self.y_true = np.asarray(self.y_true, dtype=np.int64)
@@ -149,8 +166,12 @@ class ModelEvaluation:
         for nm in ("y_pred", "run_ids", "query_seconds"):
             if getattr(self, nm).shape != (n,):
                 raise ValueError(f"model {self.name}: {nm} has shape {getattr(self, nm).shape}, expected ({n},)")
-        if self.proba is not None and np.asarray(self.proba).shape != (n, len(SURFACE_NAMES)):
-            raise ValueError(f"model {self.name}: proba has shape {np.asarray(self.proba).shape}, expected ({n}, 3)")
+        for nm in ("proba", "proba_calibrated"):
+            a = getattr(self, nm)
+            if a is not None and np.asarray(a).shape != (n, len(SURFACE_NAMES)):
+                raise ValueError(f"model {self.name}: {nm} has shape {np.asarray(a).shape}, expected ({n}, 3)")
+        if self.proba_calibrated is not None and self.proba is None:
+            raise ValueError(f"model {self.name}: proba_calibrated given without proba")
 
 
 def _num(x: float | None) -> float | None:
@@ -288,7 +309,11 @@ def build_results(
             "confusion_matrix": confusion_matrix(ev.y_true, ev.y_pred).tolist(),
             "thesis": ref.summary(tkey) if tkey else None,
             "thesis_same_runs": _thesis_same_runs(ref, runs, thesis_runs, tkey),
+            **classification_scores(ev.y_true, ev.y_pred),
         }
+        if ev.proba is not None:
+            summary[ev.name]["probability"] = probability_summary(
+                ev.y_true, ev.proba, ev.proba_calibrated, ev.calibration)
         model_docs[ev.name] = {
             "kind": ev.kind,
             "thesis_model": tkey,
@@ -347,6 +372,10 @@ _SUMMARY_KEYS: dict[str, Any] = {
     "excluded_maneuvers": list, "train_seconds": (*_NUM, type(None)), "storage_bytes": (int, type(None)),
     "mean_predict_seconds": (*_NUM, type(None)), "mean_predict_seconds_batched": (*_NUM, type(None)),
     "timed_queries": int, "confusion_matrix": list, "thesis": (dict, type(None)),
+}
+_PROBA_KEYS: dict[str, Any] = {
+    "windows": int, "no_estimate": int, "ece": (*_NUM, type(None)), "brier": (*_NUM, type(None)),
+    "log_loss": (*_NUM, type(None)), "reliability": dict,
 }
 _TOP_KEYS: dict[str, Any] = {
     "schema": str, "schema_version": int, "software_version": str, "created_utc": str, "machine": dict,
@@ -413,6 +442,29 @@ def validate_results(doc: Any, where: str = "results") -> None:
         cm = np.asarray(s["confusion_matrix"])
         if cm.shape != (len(SURFACE_NAMES), len(SURFACE_NAMES) + 1) or int(cm.sum()) != s["queries"]:
             raise ResultsSchemaError(f"{ws}.confusion_matrix: shape {cm.shape} / total {int(cm.sum())} is wrong")
+        if "probability" in s:
+            _check_probability(s["probability"], s["queries"], f"{ws}.probability")
+
+
+def _check_probability(section: Any, queries: int, where: str) -> None:
+    """The optional ``probability`` section of a model's summary (older results.json files have none)."""
+    if not isinstance(section, dict):
+        raise ResultsSchemaError(f"{where}: not an object")
+    for part in ("raw", "calibrated"):
+        if part not in section:
+            raise ResultsSchemaError(f"{where}: missing key {part!r}")
+        scores = section[part]
+        if scores is None and part == "calibrated":
+            continue
+        if not isinstance(scores, dict):
+            raise ResultsSchemaError(f"{where}.{part}: not an object")
+        _check(scores, _PROBA_KEYS, f"{where}.{part}")
+        if scores["windows"] + scores["no_estimate"] != queries:
+            raise ResultsSchemaError(
+                f"{where}.{part}: windows {scores['windows']} + no_estimate {scores['no_estimate']} != queries {queries}")
+        counts = scores["reliability"].get("count")
+        if not isinstance(counts, list) or sum(counts) != scores["windows"]:
+            raise ResultsSchemaError(f"{where}.{part}.reliability.count: does not add up to {scores['windows']} windows")
 
 
 def write_results(path: str | Path, doc: dict[str, Any], force: bool = False) -> Path:
@@ -435,7 +487,7 @@ def save_predictions(path: str | Path, evaluations: Sequence[ModelEvaluation], f
     """Write every model's prediction arrays to one ``.npz`` (atomic, no pickle).
 
     Shared arrays ``y_true``, ``run_ids``, ``times``; per model ``NAME/y_pred``,
-    ``NAME/query_seconds`` and ``NAME/proba`` when known.
+    ``NAME/query_seconds``, and ``NAME/proba`` and ``NAME/proba_calibrated`` when known.
     """
     if not evaluations:
         raise ValueError("no evaluations to save")
@@ -451,6 +503,8 @@ def save_predictions(path: str | Path, evaluations: Sequence[ModelEvaluation], f
         arrays[f"{ev.name}/query_seconds"] = ev.query_seconds
         if ev.proba is not None:
             arrays[f"{ev.name}/proba"] = np.asarray(ev.proba, dtype=np.float64)
+        if ev.proba_calibrated is not None:
+            arrays[f"{ev.name}/proba_calibrated"] = np.asarray(ev.proba_calibrated, dtype=np.float64)
     return write_npz(path, arrays, force=force)
 
 

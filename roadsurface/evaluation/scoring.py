@@ -33,8 +33,8 @@ from rich.progress import (
 )
 
 from ..data.runs import Run
-from ..data.surfaces import N_SURFACES
 from ..data.windows import WindowSet
+from ..models.calibration import Calibration, surface_proba
 from .metrics import NO_ESTIMATE
 from .reference import load_reference
 from .results import (
@@ -137,24 +137,8 @@ def time_model(
     return y_pred, batch_seconds, query_seconds, mismatch
 
 
-def _proba(model: Any, X: np.ndarray) -> np.ndarray | None:
-    if not hasattr(model, "predict_proba"):
-        return None
-    try:
-        p = np.asarray(model.predict_proba(X), dtype=np.float64)
-    except (NotImplementedError, AttributeError):
-        return None
-    if p.ndim != 2 or len(p) != len(X):
-        return None
-    if p.shape[1] == N_SURFACES:
-        return p
-    # a model trained on a subset of the surfaces: its columns are its classes_ (surface labels)
-    classes = np.asarray(getattr(model, "classes_", []))
-    if classes.shape != (p.shape[1],) or not np.isin(classes, np.arange(N_SURFACES)).all():
-        return None
-    full = np.zeros((len(X), N_SURFACES))
-    full[:, classes.astype(np.int64)] = p
-    return full
+_proba = surface_proba
+"""Probabilities with columns ice, wet, dry (:func:`roadsurface.models.calibration.surface_proba`)."""
 
 
 def evaluate_model(
@@ -170,16 +154,27 @@ def evaluate_model(
     hyperparameters: Mapping[str, Any] | None = None,
     extra: Mapping[str, Any] | None = None,
     model_dir: str | None = None,
+    calibration: Calibration | None = None,
 ) -> ModelEvaluation:
-    """Score ``model`` on every window of ``windows`` and time it (see module docstring)."""
+    """Score ``model`` on every window of ``windows`` and time it (see module docstring).
+
+    ``calibration`` (the model folder's ``calibration.json``, loaded by the
+    caller: scoring reads no files) is applied to the model's probabilities;
+    both the raw and the calibrated ones are kept (``results.json``'s
+    ``probability`` section). The predicted labels are the model's own
+    (temperature scaling never changes the top surface).
+    """
     X = windows.X
     y_pred, batch_s, query_s, mismatches = time_model(model, X, latency_sample, progress, name)
     extra = {**dict(extra or {}), "single_vs_batched_mismatches": mismatches}
+    proba = surface_proba(model, X)
+    calibrated = calibration.transform(proba) if calibration is not None and proba is not None else None
     return ModelEvaluation(
         name=name, kind=kind, y_true=windows.surface, y_pred=y_pred, run_ids=windows.run_ids,
         query_seconds=query_s, batch_predict_seconds=batch_s, train_seconds=train_seconds,
-        storage_bytes=storage_bytes, proba=_proba(model, X), times=windows.times,
+        storage_bytes=storage_bytes, proba=proba, times=windows.times,
         hyperparameters=dict(hyperparameters or {}), extra=extra, model_dir=model_dir,
+        proba_calibrated=calibrated, calibration=calibration if calibrated is not None else None,
     )
 
 

@@ -11,6 +11,11 @@ A saved model is a folder:
 * array files beside it: ``.safetensors`` (torch or NumPy tensors) or ``.npz``
   read with ``allow_pickle=False``.
 
+Files can be added to or replaced in a saved folder afterwards (a new
+``calibration.json``, by ``roadsurface calibrate``) only through
+:func:`replace_model_files`, which re-checksums ``model.json`` and swaps the
+whole folder atomically.
+
 Loading reads JSON and plain arrays only, so a model file cannot run code.
 :func:`load_model` dispatches on ``kind`` to the class registered with
 :func:`register_model`; each class implements ``_save_arrays(folder)`` and
@@ -22,6 +27,7 @@ Table 5.1 by default; the pendulum models their own three).
 from __future__ import annotations
 
 import importlib
+import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
@@ -135,12 +141,69 @@ def save_model(
         model._save_arrays(tmp)
         if extra_files is not None:
             extra_files(tmp)
-        doc["files"] = {
-            f.relative_to(tmp).as_posix(): {"sha256": sha256_file(f), "bytes": f.stat().st_size}
-            for f in sorted(tmp.rglob("*")) if f.is_file()
-        }
+        doc["files"] = _checksums(tmp)
         write_json(tmp / MODEL_FILE, doc, force=True)
     return folder_size(dest)
+
+
+def _checksums(folder: Path) -> dict[str, dict[str, Any]]:
+    """``{relative name: {"sha256", "bytes"}}`` of every file under ``folder`` but ``model.json``."""
+    return {
+        f.relative_to(folder).as_posix(): {"sha256": sha256_file(f), "bytes": f.stat().st_size}
+        for f in sorted(folder.rglob("*")) if f.is_file() and f.relative_to(folder).as_posix() != MODEL_FILE
+    }
+
+
+def replace_model_files(
+    folder: str | Path,
+    write: Callable[[Path], None],
+    inputs: tuple[str | Path, ...] = (),
+) -> dict[str, Any]:
+    """Add or replace files in a saved model folder atomically; return the new ``model.json``.
+
+    The folder is checked first (:func:`read_model_doc`: a corrupt or edited
+    file is refused, never re-checksummed), copied into a staging folder
+    beside it, ``write(staging)`` adds or overwrites files there, and
+    ``model.json``'s ``files`` is recomputed over every file; then the
+    staging folder replaces ``folder`` in one rename (``_io.atomic_dir``).
+    An exception or a crash before the rename leaves ``folder`` as it was.
+    ``model.json`` itself is rewritten only for ``files``; anything ``write``
+    puts there is overwritten from the original.
+
+    Parameters
+    ----------
+    folder : path
+        A saved model folder (holding ``model.json``).
+    write : callable
+        ``write(staging)`` writes the new files into the staging folder.
+    inputs : tuple of paths
+        Folders the command reads (e.g. ``--runs``): refused if ``folder`` is or holds one.
+
+    Returns
+    -------
+    dict
+        The rewritten ``model.json``.
+
+    Examples
+    --------
+    >>> replace_model_files("models/lstm", lambda tmp: (tmp / "notes.txt").write_text("hi"))  # doctest: +SKIP
+    """
+    src = Path(folder)
+    read_model_doc(src)  # kind, format and every checksum, before anything is copied
+    original = read_json(src / MODEL_FILE)
+    with atomic_dir(src, force=True, marker=MODEL_FILE, option="--model", inputs=inputs) as tmp:
+        for f in sorted(src.rglob("*")):
+            dest = tmp / f.relative_to(src)
+            if f.is_dir():
+                dest.mkdir(parents=True, exist_ok=True)
+            elif f.is_file():
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, dest)
+        write(tmp)
+        doc = dict(original)
+        doc["files"] = _checksums(tmp)
+        write_json(tmp / MODEL_FILE, doc, force=True)
+    return doc
 
 
 def _version_tuple(text: Any) -> tuple[int, ...]:

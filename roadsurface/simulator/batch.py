@@ -14,6 +14,13 @@ controls the speed lifts off and brakes fully (the ABS keeps the wheels
 turning) until the sideslip is below 10 deg and the car moves forward again;
 open-loop pedal programs are left alone.
 Outputs are filtered and decimated to 10 Hz by :mod:`.sampling`.
+
+Friction comes from each run's :class:`~.road.Road` at every wheel's contact
+point (its global position and its distance travelled, see :mod:`.road`),
+for all runs at once (:class:`~.road.RoadBatch`), every driver update. The
+distance travelled is the odometer of the centre of gravity, the integral of
+``sqrt(vx^2 + vy^2)``, written to each run as the ground-truth column
+``distance`` (m). A catalog row's ``patches`` lie along that distance.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from ..data.catalog import Catalog, Scenario
+from ..data.catalog import Catalog, Scenario, format_patches
 from ..data.channels import CHANNEL_NAMES, KMH_TO_M_S, from_si
 from ..data.run_metadata import RunMetadata
 from ..data.runs import Run
@@ -59,7 +66,7 @@ from .dynamics import (
 )
 from .maneuvers import PATH_STEP_M, ManeuverPlan, plan_maneuver
 from .noise import SensorNoise
-from .road import Road
+from .road import Patch, Road, RoadBatch
 from .sampling import TriangleDecimator
 from .tyre import (
     TyreParams,
@@ -90,7 +97,7 @@ _FILTERED: tuple[str, ...] = (
     "delta_L1", "delta_R1",
 )
 _COL = {name: i for i, name in enumerate(_FILTERED)}
-_INSTANT: tuple[str, ...] = ("mu", "gear", *(f"mu_{w}" for w in WHEELS))
+_INSTANT: tuple[str, ...] = ("mu", "gear", *(f"mu_{w}" for w in WHEELS), "distance")
 
 
 @dataclass
@@ -271,8 +278,9 @@ def simulate_plans(
     sw_cmd = np.zeros(n)
 
     # --- friction -------------------------------------------------------------------------
-    uniform = all(r.is_uniform for r in roads)
-    mu_run = np.array([r.mu for r in roads])
+    batch = RoadBatch.of(roads)
+    uniform = batch.uniform
+    mu_run = batch.base
     lam_uniform = np.repeat(friction_scale(model.tyre, mu_run)[:, None], 4, axis=1)
 
     def stiffness(mu: FloatArray) -> FloatArray:
@@ -282,12 +290,14 @@ def simulate_plans(
 
     geo = model.geo
 
+    odometer = np.zeros(n)  # path length of the CG (m)
+
     def wheel_mu(t: float) -> FloatArray:
         if uniform:
             return np.repeat(mu_run[:, None], 4, axis=1)
         ch, sh = np.cos(s.heading), np.sin(s.heading)
         xw = s.x[:, None] + geo.x[None, :] * ch[:, None] - geo.y[None, :] * sh[:, None]
-        return np.stack([roads[i].mu_at(xw[i], t) for i in range(n)])
+        return batch.mu_at(xw, t, odometer[:, None] + geo.x[None, :])
 
     # --- outputs --------------------------------------------------------------------------
     dec = TriangleDecimator(n, n_out, len(_FILTERED), steps_per_sample)
@@ -358,9 +368,11 @@ def simulate_plans(
             instant[:, k, 0] = mu_w.mean(axis=1)
             instant[:, k, 1] = s.gear
             instant[:, k, 2:6] = mu_w
+            instant[:, k, 6] = odometer
 
         # ---- physics ----
         out = step(model, s, lam, s.throttle, s.brake_pedal, dt, lambda_k=lam_k)
+        odometer += np.hypot(s.vx, s.vy) * dt
         _fill(buf, s, out)
         dec.add(i, buf)
 
@@ -452,9 +464,29 @@ def to_run(raw: RawRun, meta: RunMetadata, noise: SensorNoise | None = None, loo
 
 
 def scenario_plan(sc: Scenario, dt: float = 0.01, **options: Any) -> ManeuverPlan:
-    """The maneuver plan of a catalog row."""
+    """The maneuver plan of a catalog row.
+
+    The plan sees the lowest friction on the row's road (:attr:`Scenario.lowest_mu`);
+    ``random_inputs`` is seeded by the row's seed unless ``options`` give one.
+    """
     v = None if sc.target_speed_kmh is None else sc.target_speed_kmh * KMH_TO_M_S
-    return plan_maneuver(sc.maneuver, v, sc.mu, sc.duration_s, dt=dt, **options)
+    if sc.maneuver == "random_inputs":
+        options = {"seed": sc.seed, **options}
+    return plan_maneuver(sc.maneuver, v, sc.lowest_mu, sc.duration_s, dt=dt, **options)
+
+
+def scenario_road(sc: Scenario) -> Road:
+    """The road of a catalog row: its ``mu``, with its ``patches`` along the distance travelled.
+
+    Example
+    -------
+    >>> from roadsurface.data.catalog import Catalog
+    >>> sc = Catalog.from_records([{"maneuver": "constant_speed", "mu": 0.9, "target_speed_kmh": 50,
+    ...                             "patches": "100-inf:0.1"}]).scenarios[0]
+    >>> scenario_road(sc).patches[0]
+    Patch(start=100.0, end=inf, mu=0.1, along='distance')
+    """
+    return Road(sc.mu, tuple(Patch(a, b, m, along="distance") for a, b, m in sc.patches))
 
 
 def _n_samples(sc: Scenario, plan: ManeuverPlan) -> int:
@@ -470,7 +502,8 @@ def _meta(sc: Scenario, vehicle: VehicleParams, plan: ManeuverPlan, noise: Senso
         split=sc.split, seed=sc.seed,
         extra={"simulator_version": SIMULATOR_VERSION, "duration_s": plan.duration_s,
                "sensor_noise": noise is not None, "abs_enabled": vehicle.brakes.abs_enabled,
-               "tcs_enabled": vehicle.brakes.tcs_enabled},
+               "tcs_enabled": vehicle.brakes.tcs_enabled,
+               **({"patches": format_patches(sc.patches), "patches_along": "distance"} if sc.patches else {})},
     )
 
 
@@ -482,11 +515,37 @@ def simulate_scenarios(
     roads: Sequence[Road] | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
-    """Simulate catalog rows in one vectorised batch (this process)."""
+    """Simulate catalog rows in one vectorised batch (this process).
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        The rows.
+    vehicle : VehicleParams, optional
+        Default: the C-class hatchback.
+    noise : SensorNoise, optional
+        Sensor noise (off when None).
+    roads : sequence of Road, optional
+        One per row; default :func:`scenario_road` (the row's mu and patches).
+    progress : callable, optional
+        Called with the fraction done.
+
+    Returns
+    -------
+    SimulationResult
+
+    Example
+    -------
+    >>> from roadsurface.data.catalog import Catalog
+    >>> cat = Catalog.from_records([{"maneuver": "constant_speed", "mu": 0.9, "target_speed_kmh": 36,
+    ...                              "duration_s": 2.0, "patches": "10-inf:0.1"}])
+    >>> simulate_scenarios(list(cat)).runs[0].data["surface"].iloc[[0, -1]].tolist()
+    [2, 0]
+    """
     t0 = _time.perf_counter()
     vehicle = vehicle or default_vehicle()
     plans = [scenario_plan(sc, dt=vehicle.driver.update_period_s) for sc in scenarios]
-    rds = list(roads) if roads is not None else [Road(sc.mu) for sc in scenarios]
+    rds = list(roads) if roads is not None else [scenario_road(sc) for sc in scenarios]
     ns = [_n_samples(sc, p) for sc, p in zip(scenarios, plans, strict=True)]
     raws, fails = simulate_plans(plans, rds, vehicle, n_samples=ns, progress=progress,
                                  run_ids=[sc.run_id for sc in scenarios])

@@ -1,4 +1,4 @@
-"""The ten driving maneuvers of Appendix A, as driver programs and paths.
+"""The ten driving maneuvers of Appendix A and three plain driving ones, as driver programs and paths.
 
 Every maneuver becomes a :class:`ManeuverPlan`: the run's duration, initial
 speed, either a path for the closed-loop path follower or an open-loop
@@ -11,8 +11,8 @@ below is a keyword argument of the maneuver's builder, see
 :data:`MANEUVER_OPTIONS`):
 
 ``double_lane_change``
-    ISO 3888-1 layout: straight lead-in, a 30 m transition to a lane offset of
-    3.5 m to the left, 25 m in that lane, a 25 m transition back, then
+    ISO 3888-1 layout: straight lead-in, a 40 m transition to a lane offset of
+    3.5 m to the left, 25 m in that lane, a 40 m transition back, then
     straight. Transitions are half-cosines (curvature continuous except at
     their ends). Closed-loop path following at the target speed.
 ``side_drift``
@@ -56,6 +56,34 @@ below is a keyword argument of the maneuver's builder, see
     at 10.5 s, held until 15 s, released; the brake pedal ramps to 0.4 in
     0.5 s from 15 s and is held until the end (Figs. A.10, A.11).
 
+Plain driving (:data:`~roadsurface.data.catalog.PLAIN_DRIVING`, not part of
+Appendix A and of none of the thesis's per-maneuver tables): ordinary driving
+for runs whose road changes under the car. ``mu`` below is the lowest friction
+on the run's road (a driver who knows the road is slippery asks less of it).
+
+``constant_speed``
+    Starts at the target speed; no steering input, the speed controller holds
+    the speed.
+``gentle_curves``
+    Closed-loop path following at the target speed along alternating left and
+    right arcs: after a straight lead-in of ``lead_in_s`` x v, the curvature
+    ramps linearly (clothoids of ``clothoid_s`` x v) between arcs of
+    ``arc_s`` x v metres and curvature +-k, ``k = a / v^2`` with
+    ``a = min(lateral_accel_g, max_friction_use * mu) g`` (0.15 g; on ice
+    ``0.5 mu g``). The first arc is shortened so the heading swings
+    symmetrically about +x and the path keeps going along +x.
+``random_inputs``
+    An ordinary driver's small random steering and speed changes, seeded by
+    ``seed`` (a catalog row's seed): the path follower drives along a lateral
+    offset ``y(x)``, the sum of four sines of random wavelength (8-25 s of
+    driving at the target speed), phase and amplitude after a lead-in of
+    ``lead_in_s`` x v, scaled so that the path's largest curvature gives
+    ``min(lateral_accel_g, max_friction_use * mu) g`` (0.1 g) at the highest
+    target speed; the target speed steps every 4-12 s (uniform, mean
+    ``speed_change_s`` = 8 s) to a new value within +-``speed_change_fraction``
+    (10 %) of the row's speed, ramped at ``min(speed_change_accel_m_s2,
+    0.25 mu g)`` (0.5 m/s^2).
+
 Durations. A catalog row with ``duration_s`` gets exactly that; otherwise
 (:func:`default_duration`) the run lasts long enough to complete the
 maneuver: path maneuvers until 4 s after the last curved section, the sine
@@ -63,7 +91,8 @@ sweep 30 s, rollover steer 10 s, increasing steer until 5 s after reaching
 the lock, straight until 10 s after the target speed could be reached at
 1.5 m/s^2 (0.4 mu g on slippery roads), increasing speed 20 s, accelerate
 and brake 30 s, brake in turn until 3 s after the car could stop at 0.8 mu g
-or 3.5 m/s^2, whichever is smaller.
+or 3.5 m/s^2, whichever is smaller; constant speed 30 s, gentle curves and
+random inputs 60 s.
 """
 
 from __future__ import annotations
@@ -76,7 +105,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..data.catalog import MANEUVERS
+from ..data.catalog import ALL_MANEUVERS
 from .vehicle import DEG_TO_RAD, G
 
 FloatArray = npt.NDArray[np.float64]
@@ -215,7 +244,7 @@ def plan_maneuver(
     dt: float = 0.01,
     **options: Any,
 ) -> ManeuverPlan:
-    """Build the :class:`ManeuverPlan` of ``maneuver`` (one of :data:`MANEUVERS`).
+    """Build the :class:`ManeuverPlan` of ``maneuver`` (one of :data:`ALL_MANEUVERS`).
 
     Parameters
     ----------
@@ -224,16 +253,27 @@ def plan_maneuver(
     target_speed_m_s : float or None
         Target speed; None for the speedless maneuvers.
     mu : float
-        Road friction (only used to choose durations of training runs).
+        Road friction; the lowest on the road when it changes (used to choose
+        durations of training runs, and the plain driving maneuvers' lateral
+        acceleration and speed-change rate).
     duration_s : float, optional
         Run duration; None chooses one that completes the maneuver.
     dt : float
         Driver program sample period (s).
     **options
         Geometry/timing overrides; see :data:`MANEUVER_OPTIONS`.
+
+    Returns
+    -------
+    ManeuverPlan
+
+    Example
+    -------
+    >>> plan_maneuver("gentle_curves", 25.0, 0.9, 20.0).closed_loop_steering
+    True
     """
-    if maneuver not in MANEUVERS:
-        raise ValueError(f"unknown maneuver {maneuver!r}; expected one of {', '.join(MANEUVERS)}")
+    if maneuver not in ALL_MANEUVERS:
+        raise ValueError(f"unknown maneuver {maneuver!r}; expected one of {', '.join(ALL_MANEUVERS)}")
     allowed = MANEUVER_OPTIONS[maneuver]
     unknown = set(options) - set(allowed)
     if unknown:
@@ -410,6 +450,114 @@ def _accelerate_and_brake(v: float | None, mu: float, duration: float | None, dt
     return plan
 
 
+def _plain_accel(o: dict[str, Any], mu: float) -> float:
+    """Design lateral acceleration (m/s^2) of a plain driving maneuver on a road of lowest friction ``mu``."""
+    return float(min(o["lateral_accel_g"], o["max_friction_use"] * mu) * G)
+
+
+def _constant_speed(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
+    v = _speed_for(v, "constant_speed")
+    return _base("constant_speed", duration if duration is not None else 30.0, v, dt, None, o)
+
+
+def gentle_curves_curvature(v: float, mu: float, **options: Any) -> Callable[[FloatArray], FloatArray]:
+    """Curvature (1/m) of the ``gentle_curves`` path as a function of arc length (m).
+
+    Parameters
+    ----------
+    v : float
+        Target speed (m/s).
+    mu : float
+        Lowest road friction.
+    **options
+        Overrides of ``MANEUVER_OPTIONS["gentle_curves"]``.
+
+    Returns
+    -------
+    callable
+        ``kappa(s)`` for arrays of arc length ``s``.
+
+    Example
+    -------
+    >>> k = gentle_curves_curvature(25.0, 0.9)
+    >>> round(float(k(np.array([90.0]))[0]) * 25.0**2 / 9.80665, 3)  # 0.15 g in the first arc
+    0.15
+    """
+    o = {**MANEUVER_OPTIONS["gentle_curves"], **options}
+    k = _plain_accel(o, mu) / (v * v)
+    lc, la, s0 = o["clothoid_s"] * v, o["arc_s"] * v, o["lead_in_s"] * v
+    if la < lc:
+        raise ValueError(f"gentle_curves: arc_s ({o['arc_s']}) must be at least clothoid_s ({o['clothoid_s']})")
+    h = 0.5 * (la - lc)  # first arc: heading swing H/2
+    period = 4.0 * lc + 2.0 * la
+    first = lc + h + lc  # ramp up, short hold, ramp down to 0 (a zero crossing)
+    # one period of the trapezoid wave, starting at a falling zero crossing
+    knots = np.array([0.0, lc, lc + la, 3.0 * lc + la, 3.0 * lc + 2.0 * la, period])
+    vals = np.array([0.0, -1.0, -1.0, 1.0, 1.0, 0.0])
+
+    def kappa(s: FloatArray) -> FloatArray:
+        u = np.asarray(s, dtype=np.float64) - s0
+        head = np.interp(u, [0.0, lc, lc + h, first], [0.0, 1.0, 1.0, 0.0])
+        wave = np.interp(np.mod(u - first, period), knots, vals)
+        return k * np.where(u < 0.0, 0.0, np.where(u < first, head, wave))
+
+    return kappa
+
+
+def _gentle_curves(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
+    v = _speed_for(v, "gentle_curves")
+    d = duration if duration is not None else 60.0
+    kappa = gentle_curves_curvature(v, mu, **o)
+    path = path_from_curvature(kappa, v * 1.3 * d + 100.0)
+    return _base("gentle_curves", d, v, dt, path, o)
+
+
+def _random_inputs(v: float | None, mu: float, duration: float | None, dt: float, o: dict[str, Any]) -> ManeuverPlan:
+    v = _speed_for(v, "random_inputs")
+    d = duration if duration is not None else 60.0
+    rng = np.random.default_rng(int(o["seed"]))
+    frac = float(o["speed_change_fraction"])
+    v_max = v * (1.0 + frac)
+    # lateral offset: four sines with random wavelengths (8-25 s of driving), phases and weights
+    wavelengths = rng.uniform(8.0, 25.0, 4) * v
+    phases = rng.uniform(0.0, 2.0 * math.pi, 4)
+    weights = rng.uniform(0.3, 1.0, 4)
+    s0 = o["lead_in_s"] * v
+    ramp = 2.0 * v
+    length = v_max * 1.3 * d + 100.0
+    xs = np.linspace(0.0, length, int(length / 0.05) + 1)
+
+    def raw(x: FloatArray) -> FloatArray:
+        u = np.clip((x - s0) / ramp, 0.0, 1.0)
+        window = 0.5 * (1.0 - np.cos(math.pi * u))
+        return window * (weights[None, :] * np.sin(2.0 * math.pi * x[:, None] / wavelengths + phases)).sum(axis=1)
+
+    # curvature ~ y'' for small slopes: scale the offset so the largest |y''| gives the design acceleration
+    y_raw = raw(xs)
+    curv = np.abs(np.gradient(np.gradient(y_raw, xs), xs))
+    k_max = _plain_accel(o, mu) / (v_max * v_max)
+    peak = float(curv[xs > s0].max()) if (xs > s0).any() else 0.0
+    scale = k_max / peak if peak > 0 else 0.0
+    path = path_from_offset(lambda x: scale * raw(x), length)
+    plan = _base("random_inputs", d, v, dt, path, o)
+    # speed target: a new value every 4-12 s, ramped at a gentle rate
+    t = _grid(d, dt)
+    rate = min(float(o["speed_change_accel_m_s2"]), 0.25 * mu * G)
+    mean_gap = float(o["speed_change_s"])
+    t_next = o["lead_in_s"] + rng.uniform(0.5, 1.5) * mean_gap
+    current = v
+    times, values = [0.0], [v]
+    while t_next < d:
+        goal = v * (1.0 + frac * rng.uniform(-1.0, 1.0))
+        t_end = t_next + abs(goal - current) / rate
+        times += [t_next, t_end]
+        values += [current, goal]
+        current = goal
+        t_next = t_end + rng.uniform(0.5, 1.5) * mean_gap
+    plan.speed_target = np.interp(t, times, values)
+    return plan
+
+
 MANEUVER_OPTIONS: dict[str, dict[str, Any]] = {
     "double_lane_change": {"offset_m": 3.5, "transition_out_m": 40.0, "hold_m": 25.0, "transition_back_m": 40.0},
     "side_drift": {"offset_m": 3.5, "transition_out_m": 30.0, "transition_back_m": 30.0},
@@ -423,6 +571,11 @@ MANEUVER_OPTIONS: dict[str, dict[str, Any]] = {
     "increasing_speed": {"start_s": 0.5, "ramp_s": 12.0},
     "accelerate_and_brake": {"start_s": 0.5, "throttle_ramp_s": 10.0, "max_throttle": 0.8,
                              "brake_start_s": 15.0, "brake_ramp_s": 0.5, "brake_pedal": 0.4},
+    "constant_speed": {},
+    "gentle_curves": {"lateral_accel_g": 0.15, "max_friction_use": 0.5, "lead_in_s": 1.0, "clothoid_s": 1.5,
+                      "arc_s": 4.0},
+    "random_inputs": {"seed": 0, "lateral_accel_g": 0.1, "max_friction_use": 0.5, "lead_in_s": 2.0,
+                      "speed_change_fraction": 0.1, "speed_change_s": 8.0, "speed_change_accel_m_s2": 0.5},
 }
 """Each maneuver's options and their defaults."""
 
@@ -437,6 +590,9 @@ _BUILDERS: dict[str, Callable[[float | None, float, float | None, float, dict[st
     "straight": _straight,
     "increasing_speed": _increasing_speed,
     "accelerate_and_brake": _accelerate_and_brake,
+    "constant_speed": _constant_speed,
+    "gentle_curves": _gentle_curves,
+    "random_inputs": _random_inputs,
 }
 
 

@@ -28,6 +28,7 @@ from ..evaluation.results import (
     write_results,
 )
 from ..evaluation.scoring import evaluate_model, ordered_run_infos
+from ..models.calibration import load_calibration
 from .fitting import load_saved, model_storage_bytes
 
 
@@ -129,8 +130,14 @@ def evaluate(
     dest = Path(out)
     check_output_dir(dest, force, RESULTS_FILE, inputs=(runs_dir, model_dir))
     model, norm, doc, record = load_saved(model_dir)
+    calibration = load_calibration(model_dir)
     all_runs = list(read_runs(runs_dir))
     chosen = choose_evaluation_runs(all_runs, split, record, runs_dir, allow_train_runs, con)
+    if calibration is not None:
+        seen = sorted(set(calibration.run_ids) & {r.run_id for r in chosen})
+        if seen:
+            warn(f"{model_dir}: its calibration.json was fitted on {len(seen)} of the runs evaluated (first: "
+                 f"{seen[0]}); their calibrated probability scores overstate the calibration")
     check_run_periods(chosen, doc, model_dir)
     window = int(doc.get("window") or record.get("window") or 10)
     windows = make_windows(chosen, norm, window)
@@ -143,7 +150,7 @@ def evaluate(
         model, str(mname), windows, kind=str(doc["kind"]), train_seconds=train_s, storage_bytes=storage,
         latency_sample=latency_sample, progress=progress,
         hyperparameters=record.get("hyperparameters") or dict(doc.get("config") or {}),
-        extra=record.get("extra") or {}, model_dir=str(model_dir),
+        extra=record.get("extra") or {}, model_dir=str(model_dir), calibration=calibration,
     )
     con.print(f"{mname}: accuracy {np.mean(ev.y_pred == ev.y_true):.4f} on {len(windows)} queries")
     config = {
@@ -159,6 +166,7 @@ def evaluate(
         "n_test_windows": len(windows),
         "latency_sample": latency_sample,
         "training_coverage": record.get("training_coverage"),
+        "calibrated": calibration is not None,
     }
     res = build_results([ev], ordered_run_infos(chosen), machine_info(), config,
                         timings={"total": time.perf_counter() - t_start})

@@ -1,8 +1,10 @@
 """Fitting, saving and loading the models of a workflow: the LSTM, Nadaraya-Watson and its tuning.
 
 Shared by ``train`` and ``reproduce``: one way to construct each model from
-windows, to record what it was trained on (``training_run.json``) and to
-save it with its normaliser in one atomic model folder.
+windows, to calibrate its probabilities on the validation windows
+(:func:`calibrate_fitted`, docs/calibration.md), to record what it was
+trained on (``training_run.json``) and to save it with its normaliser and
+calibration in one atomic model folder.
 """
 
 from __future__ import annotations
@@ -10,24 +12,31 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .._io import read_json, write_json
+from rich.console import Console
+
+from .._io import write_json
 from ..data.runs import Run
 from ..data.windows import Normaliser, WindowSet
+from ..evaluation.probability import brier_score, expected_calibration_error
 from ..evaluation.results import (
     to_jsonable,
 )
 from ..evaluation.scoring import PipelineError
-from ..models.persistence import folder_size, load_model, read_model_doc, save_model
-
-NORMALISER_FILE = "normaliser.json"
-
-
-TRAINING_RECORD = "training_run.json"
-
+from ..models.bundle import NORMALISER_FILE, TRAINING_RECORD, load_bundle
+from ..models.calibration import (
+    CALIBRATION_FILE,
+    Calibration,
+    class_prior,
+    fit_calibration,
+    negative_log_likelihood,
+    save_calibration,
+    surface_proba,
+)
+from ..models.persistence import folder_size, save_model
 
 DEFAULT_NORMALISATION = "zscore"
 """Normalisation of ``reproduce`` and ``train`` unless ``--normalisation`` says otherwise.
@@ -72,13 +81,109 @@ def _accepts(cls: Any, param: str) -> bool:
 
 @dataclass
 class FittedModel:
-    """A fitted model, its wall-clock fit time and what to record about it."""
+    """A fitted model, its wall-clock fit time and what to record about it.
+
+    ``calibration`` is set by :func:`calibrate_fitted` (None: not calibrated,
+    ``calibration_record`` says why) and saved as ``calibration.json``.
+    """
 
     name: str
     model: Any
     train_seconds: float
     hyperparameters: dict[str, Any]
     extra: dict[str, Any] = field(default_factory=dict)
+    calibration: Calibration | None = None
+    calibration_record: dict[str, Any] = field(default_factory=dict)
+
+
+def calibration_scores(proba: Any, y: Any, calibration: Calibration | None) -> dict[str, Any]:
+    """NLL, ECE and Brier score of ``proba`` before and after ``calibration`` (None: identity).
+
+    Returns
+    -------
+    dict
+        ``{"nll_before", "nll_after", "ece_before", "ece_after", "brier_before", "brier_after"}``.
+    """
+    after = calibration.transform(proba) if calibration is not None else proba
+    out: dict[str, Any] = {}
+    for tag, p in (("before", proba), ("after", after)):
+        out[f"nll_{tag}"] = negative_log_likelihood(p, y)
+        out[f"ece_{tag}"] = expected_calibration_error(p, y)
+        out[f"brier_{tag}"] = brier_score(p, y)
+    return out
+
+
+def calibrate_fitted(
+    fitted: FittedModel, train: WindowSet, val: WindowSet, source: str = "validation runs"
+) -> Calibration | None:
+    """Fit temperature scaling of ``fitted``'s probabilities on the validation windows ``val``.
+
+    One ``predict_proba`` over ``val`` (columns mapped to ice, wet, dry by
+    :func:`~roadsurface.models.calibration.surface_proba`), then
+    :func:`~roadsurface.models.calibration.fit_calibration` with the class
+    prior of the ``train`` windows. Sets ``fitted.calibration`` and
+    ``fitted.calibration_record`` (what ``training_run.json`` records:
+    temperature, NLL / ECE / Brier before and after, the runs; or why there
+    is no calibration: no validation windows, no probabilities).
+
+    Note: the validation runs are also the LSTM's early-stopping set and the
+    tuned Nadaraya-Watson's grid-search set (the protocol's only held-out
+    non-test data); ``roadsurface calibrate`` refits on other runs.
+
+    Returns
+    -------
+    Calibration or None
+    """
+    prior = class_prior(train.surface)
+    fitted.calibration = None
+    if len(val) == 0:
+        fitted.calibration_record = {"file": None, "reason": "no validation windows", "class_prior": list(prior)}
+        return None
+    proba = surface_proba(fitted.model, val.X)
+    if proba is None:
+        fitted.calibration_record = {"file": None, "reason": "the model gives no surface probabilities",
+                                     "class_prior": list(prior)}
+        return None
+    run_ids = tuple(dict.fromkeys(str(r) for r in val.run_ids))
+    cal = replace(fit_calibration(proba, val.surface, prior), run_ids=run_ids, source=source)
+    if cal.method == "none":
+        fitted.calibration_record = {"file": None, "reason": "no validation window has an estimate",
+                                     "class_prior": list(prior)}
+        return None
+    fitted.calibration = cal
+    fitted.calibration_record = calibration_record(cal, proba, val.surface)
+    return cal
+
+
+def report_calibration(cal: Calibration | None, fm: FittedModel, con: Console) -> None:
+    """One console line on ``fm``'s calibration: temperature, NLL and ECE before -> after, or why none."""
+    rec = fm.calibration_record
+    if cal is None:
+        con.print(f"{fm.name}: not calibrated ({rec.get('reason', 'no calibration')})", highlight=False)
+        return
+    bound = (" (at the bound of the search: on these windows the model's probabilities carry almost no "
+             "information)") if cal.at_bound else ""
+    con.print(
+        f"{fm.name}: calibrated on {rec['n_windows']} validation windows: temperature {rec['temperature']:.3g}, "
+        f"NLL {rec['nll_before']:.3f} -> {rec['nll_after']:.3f}, ECE {rec['ece_before']:.3f} -> "
+        f"{rec['ece_after']:.3f}{bound}",
+        highlight=False,
+    )
+
+
+def calibration_record(calibration: Calibration, proba: Any, y: Any) -> dict[str, Any]:
+    """The ``calibration`` entry of ``training_run.json``: the fit and its scores on its own windows."""
+    return {
+        "file": CALIBRATION_FILE,
+        "method": calibration.method,
+        "temperature": calibration.temperature,
+        "temperature_at_bound": calibration.at_bound,
+        "n_windows": calibration.n_windows,
+        "n_runs": len(calibration.run_ids),
+        "source": calibration.source,
+        "class_prior": list(calibration.class_prior),
+        **calibration_scores(proba, y, calibration),
+    }
 
 
 def fit_lstm(
@@ -239,11 +344,14 @@ def save_fitted(
     force: bool,
     inputs: tuple[str | Path, ...] = (),
 ) -> int:
-    """Save the model, its normaliser (if the model did not) and a training record, atomically.
+    """Save the model, its normaliser (if the model did not), calibration and training record, atomically.
 
     All files are written into a staging folder and checksummed in
     ``model.json`` (:func:`roadsurface.models.persistence.save_model`), which
     also records the sample period and window of the training data.
+    ``calibration.json`` is written when ``fitted.calibration`` is set
+    (:func:`calibrate_fitted`); the record's ``calibration`` entry says what
+    it holds, or why there is none.
 
     Returns
     -------
@@ -254,12 +362,16 @@ def save_fitted(
     def extra_files(tmp: Path) -> None:
         if not (tmp / NORMALISER_FILE).exists():
             normaliser.save(tmp / NORMALISER_FILE)
+        if fitted.calibration is not None:
+            save_calibration(tmp, fitted.calibration)
+        cal_rec = fitted.calibration_record or {"file": None, "reason": "not calibrated"}
         write_json(tmp / TRAINING_RECORD, to_jsonable({
             "name": fitted.name,
             "train_seconds": fitted.train_seconds,
             "hyperparameters": fitted.hyperparameters,
             "extra": fitted.extra,
             **record,
+            "calibration": cal_rec,
         }), force=True)
 
     meta = {k: record[k] for k in ("sample_period_s", "window") if record.get(k) is not None}
@@ -268,16 +380,9 @@ def save_fitted(
 
 
 def load_saved(folder: str | Path) -> tuple[Any, Normaliser, dict[str, Any], dict[str, Any]]:
-    """Load a model folder: (model, normaliser, model.json, training record or {})."""
-    path = Path(folder)
-    doc = read_model_doc(path)
-    model = load_model(path)
-    norm = getattr(model, "normaliser", None)
-    if not isinstance(norm, Normaliser):
-        npath = path / NORMALISER_FILE
-        if not npath.exists():
-            raise FileNotFoundError(f"{path}: no {NORMALISER_FILE}; the windows' normalisation is unknown")
-        norm = Normaliser.load(npath)
-    rec_path = path / TRAINING_RECORD
-    record = dict(read_json(rec_path)) if rec_path.exists() else {}
-    return model, norm, doc, record
+    """Load a model folder: (model, normaliser, model.json, training record or {}).
+
+    :func:`roadsurface.models.bundle.load_bundle` does the reading (one loader
+    for the workflows and :mod:`roadsurface.online`).
+    """
+    return load_bundle(folder, calibration=False).as_tuple()

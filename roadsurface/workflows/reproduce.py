@@ -15,10 +15,13 @@
    (``nadaraya_watson``) and one re-tuned on the validation windows
    (``nadaraya_watson_tuned``). Every model is fitted on the training runs'
    windows only and saved under ``DIR/models/<name>/``;
-5. **evaluate** - each model on every test query: one batched ``predict``
+5. **calibrate** - each model's probabilities by temperature scaling on the
+   validation windows (``calibration.json`` in its folder; docs/calibration.md);
+6. **evaluate** - each model on every test query: one batched ``predict``
    over all queries, and each query answered on its own (the thesis's
-   per-query time, Section 5.4), all in this one process;
-6. **report** - ``DIR/results.json``, ``DIR/predictions.npz``,
+   per-query time, Section 5.4), all in this one process; the probability
+   metrics (ECE, Brier score, log loss) before and after calibration;
+7. **report** - ``DIR/results.json``, ``DIR/predictions.npz``,
    ``DIR/report.md`` and ``DIR/figures/``.
 
 Seed
@@ -47,6 +50,7 @@ from .._io import atomic_dir, check_output_dir
 from ..data.catalog import Catalog
 from ..data.windows import NORMALISE_METHODS, protocol_datasets
 from ..evaluation.machine import machine_info, usable_cores
+from ..evaluation.probability import expected_calibration_error
 from ..evaluation.reference import THESIS_MODELS
 from ..evaluation.report import write_report
 from ..evaluation.results import (
@@ -77,9 +81,11 @@ from .fitting import (
     THESIS_NEIGHBORS,
     FittedModel,
     best_of_tuning,
+    calibrate_fitted,
     common_sample_period,
     fit_lstm,
     fit_nw,
+    report_calibration,
     save_fitted,
     tune_nw,
 )
@@ -139,6 +145,16 @@ class ReproduceOptions:
     command: str | None = None
 
 
+def _ece_text(ev: ModelEvaluation) -> str:
+    """``", ECE 0.160 -> 0.041"`` on the test windows (raw -> calibrated), or ``""`` without probabilities."""
+    if ev.proba is None:
+        return ""
+    text = f", ECE {expected_calibration_error(ev.proba, ev.y_true):.3f}"
+    if ev.proba_calibrated is not None:
+        text += f" -> {expected_calibration_error(ev.proba_calibrated, ev.y_true):.3f} calibrated"
+    return text
+
+
 def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[str, Any]:
     """Run the whole thesis experiment into ``opts.out``; return the results document."""
     con = console or Console(stderr=True)
@@ -150,7 +166,7 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {opts.normalisation!r}")
     check_output_dir(out, opts.force, RESULTS_FILE)
     check_output_dir(opts.cache_dir or default_cache_dir(), True, None, option="--cache-dir")
-    timer = StageTimer(con, total=8)
+    timer = StageTimer(con, total=9)
 
     with timer.stage("catalog"):
         catalog = Catalog.load(opts.catalog)
@@ -205,6 +221,9 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
         con.print(f"best on validation: sigma={bw:g}, K={k}")
         fitted.append(fit_nw(data.train, data.normaliser, bw, k, "nadaraya_watson_tuned",
                              {"tuning": to_jsonable(tuning), "tuning_seconds": tuning["tuning_seconds"]}))
+    with timer.stage("calibrate", f"(temperature scaling on the {len(data.val)} validation windows)"):
+        for fm in fitted:
+            report_calibration(calibrate_fitted(fm, data.train, data.val, "reproduce: validation runs"), fm, con)
 
     evaluations: list[ModelEvaluation] = []
     # everything below is written into a staging folder that replaces ``out`` only when complete
@@ -218,9 +237,10 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
                     fm.model, fm.name, data.test, kind=kind, train_seconds=fm.train_seconds,
                     storage_bytes=storage, latency_sample=opts.latency_sample, progress=opts.progress,
                     hyperparameters=fm.hyperparameters, extra=fm.extra, model_dir=str(out / MODELS_DIR / fm.name),
+                    calibration=fm.calibration,
                 ))
                 s = evaluations[-1]
-                con.print(f"{fm.name}: accuracy {np.mean(s.y_pred == s.y_true):.4f}")
+                con.print(f"{fm.name}: accuracy {np.mean(s.y_pred == s.y_true):.4f}{_ece_text(s)}", highlight=False)
 
         with timer.stage("report"):
             config = {

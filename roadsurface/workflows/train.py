@@ -1,4 +1,9 @@
-"""``train``: one model from a folder of runs, saved with its normaliser and training record.
+"""``train``: one model from a folder of runs, saved with its normaliser, calibration and training record.
+
+After fitting, the model's probabilities are calibrated on the validation
+windows (temperature scaling, :func:`.fitting.calibrate_fitted`) and saved
+as ``calibration.json`` in the model folder; with no validation windows
+there is no calibration file and the training record says so.
 """
 
 from __future__ import annotations
@@ -24,9 +29,11 @@ from .fitting import (
     THESIS_NEIGHBORS,
     TRAINING_RECORD,
     best_of_tuning,
+    calibrate_fitted,
     common_sample_period,
     fit_lstm,
     fit_nw,
+    report_calibration,
     save_fitted,
     tune_nw,
 )
@@ -89,6 +96,10 @@ def train(
     ``roadsurface.models.neighbors.BACKEND_NAMES``); ``lstm_params`` more
     LSTM arguments (:data:`LSTM_PARAM_KEYS`, e.g. from ``tune``).
 
+    The model's probabilities are calibrated on the validation windows
+    (``calibration.json``; the record's ``calibration`` entry holds the
+    temperature and NLL, ECE and Brier score before and after).
+
     Runs marked ``train`` / ``val`` keep their split; ``trainval`` runs and
     runs without a split are split by run (``val_fraction``); ``test`` runs
     are never used. ``out`` is checked before any work: an earlier model
@@ -149,6 +160,7 @@ def train(
             con.print(f"best on validation: sigma={bandwidth:g}, K={n_neighbors}")
         fm = fit_nw(data.train, data.normaliser, bandwidth, n_neighbors,
                     "nadaraya_watson_tuned" if tune else "nadaraya_watson", extra, backend)
+    report_calibration(calibrate_fitted(fm, data.train, data.val, "train: validation runs"), fm, con)
     storage = save_fitted(fm, dest, data.normaliser, record, force=force, inputs=(runs_dir,))
     rec = dict(read_json(dest / TRAINING_RECORD))
     rec["storage_bytes"] = storage

@@ -106,3 +106,39 @@ def test_export_from_plain_spec(tmp_path: Path) -> None:
     np.testing.assert_allclose(sess.run(None, {"windows": X})[0], clf.predict_proba(X), atol=1e-6)
     meta = {p.key: p.value for p in onnx.load(str(tmp_path / "s.onnx")).metadata_props}
     assert meta["classes"] == "a,b,c"
+
+
+@pytest.mark.parametrize("method", ["zscore", "thesis"])
+def test_export_folds_the_normaliser_so_the_graph_takes_raw_thesis_units(tmp_path: Path, method: str) -> None:
+    from roadsurface.data.channels import CHANNEL_NAMES, CHANNELS, from_si, to_si
+    from roadsurface.data.windows import Normaliser
+    from roadsurface.models.onnx_export import RAW_INPUT_NAME, check_onnx_export
+
+    rng = np.random.default_rng(0)
+    # magnitudes of real runs in SI: wheel speeds ~ 60 rad/s, torques ~ 500 N m, speed ~ 30 m/s
+    centre = np.array([60.0] * 4 + [0.1, 1.0, 2.0] + [500.0] * 4 + [2.0, 0.3, 30.0, 0.2])
+    spread = np.array([5.0] * 4 + [0.2, 2.0, 2.0] + [300.0] * 4 + [1.0, 0.5, 5.0, 0.3])
+    si = centre + spread * rng.normal(size=(60, 10, 15))
+    norm = Normaliser(method).fit_array(si.reshape(-1, 15))
+    clf = LSTMClassifier(hidden_sizes=(4,), epochs=1, patience=None, normaliser=norm).fit(
+        norm.transform(si), rng.integers(0, 3, 60))
+    path = export_onnx(clf, tmp_path / "raw.onnx")
+    proto = onnx.load(str(path))
+    assert [i.name for i in proto.graph.input] == [RAW_INPUT_NAME]
+    assert [n.op_type for n in proto.graph.node[:3]] == ["Sub", "Mul", "Transpose"]
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta["input_name"] == RAW_INPUT_NAME and meta["input_shape"] == "batch,10,15"
+    assert meta["input_units"] == "thesis" and meta["normalisation"] == method
+    assert meta["channels"].split(",") == list(CHANNEL_NAMES)
+    assert meta["channel_units"].split(",") == [c.unit for c in CHANNELS]
+    assert meta["channel_units"].startswith("rpm,rpm,rpm,rpm,deg/s,g,g,Nm") and meta["surfaces"] == "ice,wet,dry"
+    raw = from_si(si).astype(np.float32)  # what a run file carries
+    got = onnx_session(path).run(None, {RAW_INPUT_NAME: raw})[0]
+    ref = clf.predict_proba(norm.transform(to_si(raw.astype(np.float64))))
+    np.testing.assert_allclose(got, ref, atol=1e-5, rtol=0)
+    assert check_onnx_export(path, clf) < 1e-5
+    # without the normaliser folded in: the estimators' own normalised input
+    plain = onnx.load(str(export_onnx(clf, tmp_path / "plain.onnx", normalise=False)))
+    assert [i.name for i in plain.graph.input] == ["windows"]
+    assert {p.key: p.value for p in plain.metadata_props}["input_units"] == "normalised"
+    assert check_onnx_export(tmp_path / "plain.onnx", clf) < 1e-5
