@@ -71,7 +71,7 @@ for _module in (data_cmds, sim_cmds, eval_cmds, lstm_cmds, model_cmds, online_cm
     _module.register(app)
 
 WORKFLOW_ORDER = ("catalog", "simulate", "import", "validate", "inspect", "plot-run", "train", "tune",
-                  "calibrate", "evaluate", "evaluate-online", "predict", "stream", "export", "reproduce",
+                  "calibrate", "evaluate", "tune-online", "evaluate-online", "predict", "stream", "export", "reproduce",
                   "pendulum")
 """Subcommands in ``--help`` in the order of the workflow (sub-apps such as ``examples`` follow)."""
 app.registered_commands.sort(

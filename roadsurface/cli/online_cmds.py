@@ -264,3 +264,31 @@ def register(app: typer.Typer) -> None:
             f"{d['changes']} change(s); false changes {s['false_changes']['count']}; "
             f"ECE fused {'-' if s['ece']['fused'] is None else format(s['ece']['fused'], '.3f')}")
         say(f"report: {out / 'report.md'}  results: {out / 'online.json'}")
+
+    @app.command("tune-online")
+    def tune_online_cmd(
+        model: Path = typer.Option(..., "--model", "-m", help="A saved model folder (from `train`); "
+                                   "online_options.json is written into it."),
+        runs: Path = typer.Option(..., "--runs", help="Run folder holding the model's validation runs."),
+        split: str | None = typer.Option(None, "--split", help="Runs to tune on instead of the model's "
+                                         "validation runs: 'all' or a split name (training runs are refused)."),
+        target: float = typer.Option(0.98, "--target-accuracy", min=0.0, max=1.0,
+                                     help="Accuracy the confident estimates should reach on these runs."),
+        dry_run: bool = typer.Option(False, "--dry-run", help="Print the choice; write nothing."),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    ) -> None:
+        """Choose the online estimator's options on validation runs and store them with the model.
+
+        Runs the model once on each validation run and replays the fusion
+        filter for a grid of evidence weights, change rates and excitation
+        thresholds; keeps the set with the lowest log loss of the fused
+        belief, then the smallest confidence threshold whose confident
+        estimates reach --target-accuracy. `stream`, `predict` and
+        `evaluate-online` then use these options unless told otherwise.
+
+        Example: roadsurface tune-online --model models/lstm --runs runs/
+        """
+        from ..workflows.online_tune import tune_online
+
+        tune_online(model, runs, split=split, target_accuracy=target, write=not dry_run, progress=progress,
+                    console=err_console)

@@ -111,7 +111,7 @@ def merge_mappings(file_map: Mapping[str, str], cli_map: Mapping[str, str]) -> d
     return {**file_map, **cli_map}
 
 
-def _resolve_columns(
+def resolve_columns(
     header: list[str], mapping: Mapping[str, str], file: str
 ) -> tuple[dict[str, list[int]], list[str], list[Problem]]:
     """Target name -> header indices, ignored names, problems (mapping, missing, duplicate)."""

@@ -52,7 +52,7 @@ from pathlib import Path
 import pandas as pd
 
 from .channels import CHANNEL_BY_NAME
-from .column_map import TIME_NAMES, _resolve_columns
+from .column_map import TIME_NAMES, resolve_columns
 from .problems import Problem, ValidationReport, csv_locator
 from .samples import CsvData, ImportOptions, check_samples
 from .units import _time_unit_of, unit_matches
@@ -139,7 +139,7 @@ def read_csv(path: str | Path, options: ImportOptions | None = None) -> tuple[Cs
     header = [h.strip() for h in next(csv.reader([lines[0]], delimiter=delim), [])]
     if not any(header):
         return stop("empty", "line 1 holds no column names", 1)
-    targets, ignored, problems = _resolve_columns(header, opts.mapping, file)
+    targets, ignored, problems = resolve_columns(header, opts.mapping, file)
     report.extend(problems)
     if ignored:
         report.notes.append(f"ignored {len(ignored)} column(s): {', '.join(ignored[:8])}"

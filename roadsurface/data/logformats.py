@@ -347,7 +347,8 @@ class FrameCounts:
         return sum(self.failed.values())
 
 
-def _ids(counts: Counter[int], limit: int = 5) -> str:
+def frame_ids(counts: Counter[int], limit: int = 5) -> str:
+    """The most frequent frame ids of ``counts`` as text, e.g. ``"0x100 x3, 0x7FF x1"``."""
     parts = [f"0x{i:X} x{n}" for i, n in counts.most_common(limit)]
     if len(counts) > limit:
         parts.append(f"... {len(counts)} ids in all")
@@ -449,10 +450,10 @@ def read_can_log(path: str | Path, options: ImportOptions | None = None) -> tupl
     if n_bad:
         parts = []
         if counts.n_unknown:
-            parts.append(f"{counts.n_unknown} with an id not in {dbc_path.name} ({_ids(counts.unknown)})")
+            parts.append(f"{counts.n_unknown} with an id not in {dbc_path.name} ({frame_ids(counts.unknown)})")
         if counts.n_failed:
             fid0 = counts.failed.most_common(1)[0][0]
-            parts.append(f"{counts.n_failed} that did not decode ({_ids(counts.failed)}; "
+            parts.append(f"{counts.n_failed} that did not decode ({frame_ids(counts.failed)}; "
                          f"0x{fid0:X} {by_id[fid0].name}: {counts.reasons[fid0]})")
         warn(f"{file}: {n_bad} of {counts.total} CAN frame(s) were not decoded with {dbc_path.name}: "
              + "; ".join(parts))

@@ -294,6 +294,33 @@ def probability_section(results: Mapping[str, Any], reliability_figure: bool) ->
     return lines
 
 
+def online_section(results: Mapping[str, Any]) -> list[str]:
+    """The online estimator's summary per model (``reproduce``'s ``online`` entry), with links to its reports."""
+    online = results.get("online") or {}
+    if not online:
+        return []
+
+    def pct(x: Any) -> str:
+        return "-" if x is None else f"{100 * float(x):.1f} %"
+
+    rows = []
+    for name, entry in online.items():
+        sm = entry["summary"]
+        fc = sm.get("false_changes") or {}
+        rows.append([f"[{name}]({entry['report']})", pct(sm["selective"]["coverage"]),
+                     pct(sm["selective"]["accuracy"]), pct(sm["accuracy_all"]),
+                     _num_cell((sm.get("ece") or {}).get("fused")), str(fc.get("count", "-"))])
+    return [
+        "## Online estimator on the test runs", "",
+        "Each model run sample by sample as `roadsurface stream` runs it: calibrated window "
+        "probabilities fused over time by the HMM filter, a surface reported only when the belief is "
+        "confident and the driving excites the tyres (docs/online.md). Coverage is the share of ticks "
+        "with a reported surface; every tick counts in 'all ticks', unknown as wrong.", "",
+        _table(["model", "coverage", "accuracy when reported", "accuracy, all ticks", "ECE fused",
+                "false changes"], rows), "",
+    ]
+
+
 def _training_coverage(results: Mapping[str, Any]) -> dict[str, Any]:
     cov = results.get("config", {}).get("training_coverage")
     return dict(cov) if isinstance(cov, dict) else {}
@@ -541,6 +568,7 @@ def render_markdown(
     for name in names:
         lines += [f"![{model_label(name, results['models'][name])}](figures/confusion_{_safe(name)}.png)", ""]
     lines += probability_section(results, reliability_figure)
+    lines += online_section(results)
     lines += ["## Predicted surfaces per test run (Figures 5.5-5.28)", ""]
     for name in names:
         lines += [f"### {model_label(name, results['models'][name])}", ""]

@@ -38,14 +38,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from .._warn import warn
 from ..data.channels import CHANNEL_NAMES
-from ..data.logformats import match_signals
+from ..data.logformats import FrameCounts, frame_ids, match_signals
 
 DEFAULT_INTERFACE = "socketcan"
 """python-can interface used when none is given."""
@@ -54,44 +53,23 @@ POLL_S = 0.2
 
 
 @dataclass
-class CanCounters:
-    """What :func:`can_samples` read from the bus.
+class CanCounters(FrameCounts):
+    """What :func:`can_samples` read from the bus: a CAN log's :class:`FrameCounts` and two more counts.
 
     Attributes
     ----------
-    frames : int
+    total : int
         Frames received (every kind).
     decoded : int
         Frames decoded that gave at least one channel.
-    skipped : int
-        Error and remote frames.
     unused : int
         Frames of database messages that carry no mapped channel.
-    unknown : Counter
-        Frame id -> frames whose id (or id format) is not in the database.
-    failed : Counter
-        Frame id -> frames of a known message that did not decode.
-    reasons : dict
-        Frame id -> why its first frame did not decode.
+
+    ``skipped``, ``unknown``, ``failed`` and ``reasons`` are :class:`FrameCounts`'.
     """
 
-    frames: int = 0
     decoded: int = 0
-    skipped: int = 0
     unused: int = 0
-    unknown: Counter[int] = field(default_factory=Counter)
-    failed: Counter[int] = field(default_factory=Counter)
-    reasons: dict[int, str] = field(default_factory=dict)
-
-    @property
-    def n_unknown(self) -> int:
-        """Frames with an id not in the database."""
-        return sum(self.unknown.values())
-
-    @property
-    def n_failed(self) -> int:
-        """Frames of known ids that did not decode."""
-        return sum(self.failed.values())
 
     def summary(self) -> str:
         """One line: frames read, decoded, and what was left out.
@@ -103,21 +81,14 @@ class CanCounters:
         """
         parts = [f"{self.decoded} decoded"]
         if self.n_unknown:
-            parts.append(f"{self.n_unknown} with an id not in the database ({_ids(self.unknown)})")
+            parts.append(f"{self.n_unknown} with an id not in the database ({frame_ids(self.unknown)})")
         if self.n_failed:
-            parts.append(f"{self.n_failed} that did not decode ({_ids(self.failed)})")
+            parts.append(f"{self.n_failed} that did not decode ({frame_ids(self.failed)})")
         if self.skipped:
             parts.append(f"{self.skipped} error/remote")
         if self.unused:
             parts.append(f"{self.unused} of messages without a channel")
-        return f"{self.frames} CAN frame(s): " + ", ".join(parts)
-
-
-def _ids(counts: Counter[int], limit: int = 5) -> str:
-    parts = [f"0x{i:X} x{n}" for i, n in counts.most_common(limit)]
-    if len(counts) > limit:
-        parts.append(f"... {len(counts)} ids in all")
-    return ", ".join(parts)
+        return f"{self.total} CAN frame(s): " + ", ".join(parts)
 
 
 def channel_signals(
@@ -266,7 +237,7 @@ def can_samples(
     idle = idle_timeout_s if idle_timeout_s is not None and idle_timeout_s > 0 else math.inf
     first: float | None = None
     last_seen = time.monotonic()
-    while max_frames is None or counts.frames < max_frames:
+    while max_frames is None or counts.total < max_frames:
         wait = POLL_S if math.isinf(idle) else max(0.0, min(POLL_S, idle - (time.monotonic() - last_seen)))
         frame = bus.recv(timeout=wait)
         if frame is None:
@@ -274,7 +245,7 @@ def can_samples(
                 return
             continue
         last_seen = time.monotonic()
-        counts.frames += 1
+        counts.total += 1
         stamp = float(frame.timestamp)
         if first is None:
             first = stamp

@@ -214,6 +214,43 @@ class OnlineOptions:
         return cls(**{k: v for k, v in options.items() if v is not None})
 
 
+MAX_GAP_S = 10.0
+"""A sample more than this many seconds after the previous one restarts the clock (s).
+
+The ticks of a shorter gap are emitted one by one (``reset`` once a channel
+is stale, then ``warming_up``); a longer gap (a logger paused, a CAN
+timestamp that jumps to the epoch) gives one ``reset`` estimate naming the
+gap instead of one estimate per 0.1 s of it, as time going backwards does.
+"""
+
+ONLINE_OPTIONS_FILE = "online_options.json"
+"""Options chosen for a model on its validation runs (``roadsurface tune-online``), in its folder."""
+
+
+def read_options_file(folder: str | Path) -> dict[str, Any]:
+    """The ``options`` of a model folder's :data:`ONLINE_OPTIONS_FILE`; ``{}`` when it has none.
+
+    Raises
+    ------
+    ValueError
+        The file is not a JSON object with an ``options`` object of :class:`OnlineOptions` fields.
+    """
+    from .._io import read_json
+
+    path = Path(folder) / ONLINE_OPTIONS_FILE
+    if not path.exists():
+        return {}
+    doc = read_json(path)
+    opts = doc.get("options") if isinstance(doc, dict) else None
+    if not isinstance(opts, dict):
+        raise ValueError(f"{path}: must hold a JSON object with an 'options' object")
+    known = {f.name for f in fields(OnlineOptions)}
+    unknown = sorted(set(opts) - known)
+    if unknown:
+        raise ValueError(f"{path}: unknown online option(s) {', '.join(unknown)}")
+    return dict(opts)
+
+
 def _class_columns(model: Any) -> npt.NDArray[np.int64]:
     """Surface index of each of the model's classes (``classes_``; none: ice, wet, dry)."""
     classes = getattr(model, "classes_", None)
@@ -494,7 +531,9 @@ class OnlineEstimator:
             as the model gives them, with a uniform class prior. False skips
             the file (no warning).
         **options
-            :class:`OnlineOptions` fields; None keeps a default.
+            :class:`OnlineOptions` fields; None keeps the folder's
+            :data:`ONLINE_OPTIONS_FILE` value (``roadsurface tune-online``)
+            or, without one, the default.
 
         Returns
         -------
@@ -510,7 +549,8 @@ class OnlineEstimator:
         --------
         >>> est = OnlineEstimator.load("models/nw", fusion=False)   # doctest: +SKIP
         """
-        opts = OnlineOptions.from_options(**options)
+        saved = read_options_file(model_dir)
+        opts = OnlineOptions.from_options(**{**saved, **{k: v for k, v in options.items() if v is not None}})
         bundle = load_bundle(model_dir, calibration=calibrate)
         folder = Path(model_dir)
         window = bundle.doc.get("window", bundle.record.get("window"))
@@ -634,6 +674,13 @@ class OnlineEstimator:
             clock.start(t)
             hold.clear()
             self._fault_k = None
+        elif t - hold.latest > MAX_GAP_S:
+            out += [self._emit_tick("") for _ in range(clock.pending_through(hold.latest))]
+            faults.append(f"no sample for {t - hold.latest:g} s (from t={hold.latest:g} s to t={t:g} s), more "
+                          f"than {MAX_GAP_S:g} s: clock restarted")
+            clock.start(t)
+            hold.clear()
+            self._fault_k = None
         else:
             out += [self._emit_tick("") for _ in range(clock.pending_before(t))]
         for i, v in parsed:
@@ -727,8 +774,9 @@ class OnlineEstimator:
             raise ValueError(f"run frame: time and channel columns must be numeric ({exc})") from None
         if len(times) == 0:
             return self._frame([], [], [], [], [], [], details)
+        steps = np.diff(times)
         clean = (np.isfinite(times).all() and np.isfinite(raw_values).all()
-                 and (len(times) < 2 or bool((np.diff(times) > 0).all())))
+                 and (len(times) < 2 or bool(((steps > 0) & (steps <= MAX_GAP_S)).all())))
         if not clean:
             return self._run_by_rows(times, raw_values, details)
         return self._run_batch(times, to_si(raw_values), details)
@@ -799,11 +847,13 @@ class OnlineEstimator:
             probas.append(nan3 if proba is None else proba)
         return self._frame(ticks, states, reasons, probas, exc, (raw_p, win_p), details)
 
-    def _frame(self, ticks: Any, states: Any, reasons: Any, P: Any, exc: Any, detail: Any, details: bool) -> pd.DataFrame:
+    def _frame(self, ticks: Any, states: Any, reasons: Any, P: Any, exc: Any, detail: Any, details: bool,
+               confidence_threshold: float | None = None) -> pd.DataFrame:
         n = len(ticks)
         P = np.asarray(P, dtype=np.float64).reshape(n, N_SURFACES)
         st = np.asarray(states, dtype=object)
-        surface, mu, conf = _derive_columns(P, st.astype(str), self.options.confidence_threshold)
+        threshold = self.options.confidence_threshold if confidence_threshold is None else confidence_threshold
+        surface, mu, conf = _derive_columns(P, st.astype(str), threshold)
         out = pd.DataFrame({
             "time": np.asarray(ticks, dtype=np.float64), "surface": surface, "mu": mu, "confidence": conf,
             "excitation": np.asarray(exc, dtype=np.float64).reshape(n),
@@ -816,6 +866,63 @@ class OnlineEstimator:
                 out[f"raw_p_{s}"] = raw_p[:, j]
             for j, s in enumerate(SURFACE_NAMES):
                 out[f"win_p_{s}"] = win_p[:, j]
+        return out
+
+    def replay(self, details: pd.DataFrame, **options: Any) -> pd.DataFrame:
+        """The estimates ``run`` would give with other fusion options, from its ``details=True`` output.
+
+        The window probabilities and excitation do not depend on the fusion
+        options, so tuning them (``roadsurface tune-online``) needs the model
+        once per run: this replays the same per-tick state machine
+        (:class:`_Tracker`) on the recorded ``win_p_*`` and ``excitation``
+        columns. ``stale_timeout_s`` and ``fusion`` cannot change here (they
+        decide which ticks have a window). The result equals ``run`` with the
+        new options (tested).
+
+        Parameters
+        ----------
+        details : DataFrame
+            ``run(frame, details=True)`` of this estimator.
+        **options
+            :class:`OnlineOptions` fields to change.
+
+        Returns
+        -------
+        DataFrame
+            Columns :data:`ESTIMATE_COLUMNS` and the detail columns.
+        """
+        if "stale_timeout_s" in options or "fusion" in options:
+            raise ValueError("replay cannot change stale_timeout_s or fusion; run the estimator again")
+        opts = OnlineOptions.from_options(**{**{f.name: getattr(self.options, f.name) for f in fields(OnlineOptions)},
+                                             **options})
+        W = self.window
+        tracker = _Tracker(W, self.prior, opts, self.sample_period_s)
+        win = details[[f"win_p_{s}" for s in SURFACE_NAMES]].to_numpy(dtype=np.float64).tolist()
+        exc = details["excitation"].to_numpy(dtype=np.float64).tolist()
+        states: list[str] = []
+        reasons: list[str] = []
+        probas: list[list[float]] = []
+        nan3 = [math.nan] * N_SURFACES
+        for k, (state0, reason0) in enumerate(zip(details["state"].tolist(), details["reason"].tolist(), strict=True)):
+            # the recorded state says what the input did: a reset (fault or newly stale channel) restarts
+            # the tracker, a warming-up tick that is not filling the window had a missing or stale channel
+            if state0 == _RESET:
+                status = "fault"
+            elif state0 == _WARMING and not str(reason0).startswith("window "):
+                status = "missing"
+            else:
+                status = "ok"
+            e = exc[k] if math.isfinite(exc[k]) else None
+            q = win[k] if math.isfinite(sum(win[k])) else None
+            state, why, proba, _ = tracker.tick(status, str(reason0) if status != "ok" else "", e, q)
+            states.append(state)
+            reasons.append(why)
+            probas.append(nan3 if proba is None else proba)
+        detail_cols = [c for c in details.columns if c.startswith(("raw_p_", "win_p_"))]
+        out = self._frame(details["time"].to_numpy(dtype=np.float64), states, reasons, probas,
+                          details["excitation"].to_numpy(dtype=np.float64), None, False, opts.confidence_threshold)
+        for c in detail_cols:
+            out[c] = details[c].to_numpy()
         return out
 
     def __repr__(self) -> str:

@@ -49,7 +49,7 @@ from .._io import (
 )
 from .._warn import warn
 from ..data.channels import CHANNEL_NAMES
-from ..data.column_map import _resolve_columns
+from ..data.column_map import resolve_columns
 from ..data.run_folders import read_runs
 from ..data.run_metadata import RunFormatError, RunMetadata
 from ..data.runs import Run
@@ -181,7 +181,7 @@ def resolve_stream_columns(
     (0, 'AVz', ['mu'])
     """
     names = [str(h).strip() for h in header]
-    targets, ignored, problems = _resolve_columns(names, dict(mapping or {}), where)
+    targets, ignored, problems = resolve_columns(names, dict(mapping or {}), where)
     missing = [str(p.column) for p in problems if p.code == "missing_channel"]
     others = [p.message for p in problems if p.code != "missing_channel"]
     if missing or others:
@@ -1080,8 +1080,6 @@ def evaluate_online(
     >>> doc["summary"]["detection_delay_s"]["median_s"]                               # doctest: +SKIP
     0.9
     """
-    from ..evaluation import online_figures as figs
-    from ..evaluation.results import to_jsonable
     from .evaluate import choose_evaluation_runs
 
     con = console or Console(stderr=True)
@@ -1107,6 +1105,44 @@ def evaluate_online(
         warn(f"{len(without)} of {len(chosen)} run(s) have no per-sample 'surface' column (first: {without[0]}); "
              "they are scored against their metadata surface or mu, and show no surface change")
     est = load_estimator(model_dir, calibrate, **options)
+    mname = record.get("name") or Path(model_dir).name
+    config = {
+        "command": command,
+        "model_dir": str(model_dir),
+        "model_name": str(mname),
+        "runs_dir": str(runs_dir),
+        "split": split if split is not None else "all",
+        "allow_train_runs": allow_train_runs,
+    }
+    with atomic_dir(dest, force=force, marker=ONLINE_FILE, inputs=(runs_dir, model_dir)) as stage:
+        doc = write_online_evaluation(est, chosen, stage, model_name=str(mname), settings=s,
+                                      max_timelines=max_timelines, progress=progress, config=config,
+                                      t_start=t_start)
+    return doc
+
+
+def write_online_evaluation(
+    est: OnlineEstimator,
+    chosen: Sequence[Run],
+    stage: Path,
+    *,
+    model_name: str,
+    settings: OnlineEvalSettings | None = None,
+    max_timelines: int = 12,
+    progress: bool = True,
+    config: Mapping[str, Any] | None = None,
+    t_start: float | None = None,
+) -> dict[str, Any]:
+    """Score ``est`` on runs with ground truth and write ``online.json``, ``report.md`` and figures into ``stage``.
+
+    ``stage`` is an empty folder the caller makes atomic (``evaluate-online``'s
+    staging folder, or a sub-folder of ``reproduce``'s). Returns the document.
+    """
+    from ..evaluation import online_figures as figs
+    from ..evaluation.results import to_jsonable
+
+    s = settings or OnlineEvalSettings()
+    t_start = time.perf_counter() if t_start is None else t_start
     period = float(chosen[0].meta.sample_period_s)
     outputs = estimate_runs(est, chosen, progress, "evaluate-online")
     ticks = [run_ticks(r, outputs[r.run_id], period) for r in chosen]
@@ -1122,17 +1158,12 @@ def evaluate_online(
     for rt in draw:
         next(r for r in scores["runs"] if r["run_id"] == rt.run_id)["figure"] = (
             f"{FIGURES_DIR}/timeline_{_safe(rt.run_id)}.png")
-    mname = record.get("name") or Path(model_dir).name
+    mname = model_name
     doc: dict[str, Any] = {
         "kind": "roadsurface.online_evaluation",
         "version": 1,
         "config": {
-            "command": command,
-            "model_dir": str(model_dir),
-            "model_name": str(mname),
-            "runs_dir": str(runs_dir),
-            "split": split if split is not None else "all",
-            "allow_train_runs": allow_train_runs,
+            **dict(config or {}),
             "sample_period_s": period,
             "estimator": estimator_config(est),
             "min_dwell_s": s.min_dwell_s,
@@ -1145,35 +1176,34 @@ def evaluate_online(
     }
     sel = doc["summary"]["selective"]
     fused_point = (sel["coverage"] or 0.0, 1.0 - sel["accuracy"] if sel["accuracy"] is not None else math.nan)
-    with atomic_dir(dest, force=force, marker=ONLINE_FILE, inputs=(runs_dir, model_dir)) as stage:
-        fig_dir = stage / FIGURES_DIR
-        fig_dir.mkdir()
-        jobs: list[tuple[str, Callable[[], Path]]] = [
-            ("reliability", lambda: figs.plot_reliability(fig_dir / "reliability.png", {
-                "per window, raw": objects["reliability"]["raw_window"],
-                "per window, calibrated": objects["reliability"]["calibrated_window"],
-                "fused": objects["reliability"]["fused"]}, title=f"Reliability: {mname}")),
-            ("risk-coverage", lambda: figs.plot_risk_coverage(fig_dir / "risk_coverage.png", {
-                "fused": objects["risk_coverage"]["fused"],
-                "per window, calibrated": objects["risk_coverage"]["calibrated_window"]},
-                {"fused": fused_point})),
-            ("delays", lambda: figs.plot_delays(fig_dir / "delays.png", [c.delay_s for c in objects["changes"]],
-                                                [c.excited for c in objects["changes"]])),
-        ]
-        for rt in draw:
-            def timeline(rt: RunTicks = rt) -> Path:
-                return figs.plot_timeline(
-                    fig_dir / f"timeline_{_safe(rt.run_id)}.png", rt.run_id, rt.time, rt.y, rt.reported,
-                    rt.mu_true, rt.mu, rt.p, rt.confidence, rt.excitation, rt.state, thr_c, thr_e)
-            jobs.append((f"timeline {rt.run_id}", timeline))
-        with _progress(progress, "report") as bar:
-            task = bar.add_task("figures", total=len(jobs))
-            for desc, job in jobs:
-                bar.update(task, description=desc)
-                job()
-                bar.advance(task)
-        doc["timings"] = {"total": time.perf_counter() - t_start}
-        write_text(stage / REPORT_FILE, render_online_report(doc))
-        doc = to_jsonable(doc)
-        write_json(stage / ONLINE_FILE, doc)
+    fig_dir = stage / FIGURES_DIR
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    jobs: list[tuple[str, Callable[[], Path]]] = [
+        ("reliability", lambda: figs.plot_reliability(fig_dir / "reliability.png", {
+            "per window, raw": objects["reliability"]["raw_window"],
+            "per window, calibrated": objects["reliability"]["calibrated_window"],
+            "fused": objects["reliability"]["fused"]}, title=f"Reliability: {mname}")),
+        ("risk-coverage", lambda: figs.plot_risk_coverage(fig_dir / "risk_coverage.png", {
+            "fused": objects["risk_coverage"]["fused"],
+            "per window, calibrated": objects["risk_coverage"]["calibrated_window"]},
+            {"fused": fused_point})),
+        ("delays", lambda: figs.plot_delays(fig_dir / "delays.png", [c.delay_s for c in objects["changes"]],
+                                            [c.excited for c in objects["changes"]])),
+    ]
+    for rt in draw:
+        def timeline(rt: RunTicks = rt) -> Path:
+            return figs.plot_timeline(
+                fig_dir / f"timeline_{_safe(rt.run_id)}.png", rt.run_id, rt.time, rt.y, rt.reported,
+                rt.mu_true, rt.mu, rt.p, rt.confidence, rt.excitation, rt.state, thr_c, thr_e)
+        jobs.append((f"timeline {rt.run_id}", timeline))
+    with _progress(progress, "report") as bar:
+        task = bar.add_task("figures", total=len(jobs))
+        for desc, job in jobs:
+            bar.update(task, description=desc)
+            job()
+            bar.advance(task)
+    doc["timings"] = {"total": time.perf_counter() - t_start}
+    write_text(stage / REPORT_FILE, render_online_report(doc))
+    doc = to_jsonable(doc)
+    write_json(stage / ONLINE_FILE, doc)
     return doc

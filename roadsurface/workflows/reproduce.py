@@ -21,7 +21,11 @@
    over all queries, and each query answered on its own (the thesis's
    per-query time, Section 5.4), all in this one process; the probability
    metrics (ECE, Brier score, log loss) before and after calibration;
-7. **report** - ``DIR/results.json``, ``DIR/predictions.npz``,
+7. **online** - each model as the online estimator (:mod:`roadsurface.online`:
+   calibrated window probabilities fused by the HMM filter) on the test runs,
+   as ``evaluate-online`` scores it, into ``DIR/online/<name>/`` (report,
+   ``online.json``, timelines of the first test runs);
+8. **report** - ``DIR/results.json`` (with each model's online summary under ``online``), ``DIR/predictions.npz``,
    ``DIR/report.md`` and ``DIR/figures/``.
 
 Seed
@@ -48,7 +52,8 @@ from rich.console import Console
 
 from .._io import atomic_dir, check_output_dir
 from ..data.catalog import Catalog
-from ..data.windows import NORMALISE_METHODS, protocol_datasets
+from ..data.runs import Run
+from ..data.windows import NORMALISE_METHODS, Normaliser, protocol_datasets
 from ..evaluation.machine import machine_info, usable_cores
 from ..evaluation.probability import expected_calibration_error
 from ..evaluation.reference import THESIS_MODELS
@@ -155,6 +160,32 @@ def _ece_text(ev: ModelEvaluation) -> str:
     return text
 
 
+ONLINE_DIR = "online"
+"""Sub-folder of a reproduce result with each model's ``evaluate-online`` report."""
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1%}"
+
+
+def _online_evaluations(
+    fitted: Sequence[FittedModel], normaliser: Normaliser, window: int, period: float, test_runs: Sequence[Run],
+    folder: Path, max_timelines: int, progress: bool,
+) -> dict[str, dict[str, Any]]:
+    """``evaluate-online`` of every fitted model on the test runs, each into ``folder / name``."""
+    from ..online import OnlineEstimator
+    from .online_eval import write_online_evaluation
+
+    out: dict[str, dict[str, Any]] = {}
+    for fm in fitted:
+        est = OnlineEstimator(fm.model, normaliser, window=window, sample_period_s=period,
+                              calibration=fm.calibration, name=fm.name)
+        out[fm.name] = write_online_evaluation(
+            est, test_runs, folder / fm.name, model_name=fm.name, max_timelines=max_timelines,
+            progress=progress, config={"command": "reproduce", "model_name": fm.name, "split": "test"})
+    return out
+
+
 def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[str, Any]:
     """Run the whole thesis experiment into ``opts.out``; return the results document."""
     con = console or Console(stderr=True)
@@ -166,7 +197,7 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {opts.normalisation!r}")
     check_output_dir(out, opts.force, RESULTS_FILE)
     check_output_dir(opts.cache_dir or default_cache_dir(), True, None, option="--cache-dir")
-    timer = StageTimer(con, total=9)
+    timer = StageTimer(con, total=10)
 
     with timer.stage("catalog"):
         catalog = Catalog.load(opts.catalog)
@@ -242,6 +273,15 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
                 s = evaluations[-1]
                 con.print(f"{fm.name}: accuracy {np.mean(s.y_pred == s.y_true):.4f}{_ece_text(s)}", highlight=False)
 
+        with timer.stage("online", f"(the online estimator on the {len(test_runs)} test runs)"):
+            online = _online_evaluations(fitted, data.normaliser, opts.window, period, test_runs,
+                                         stage / ONLINE_DIR, 2 if opts.quick else 12, opts.progress)
+            for name, od in online.items():
+                sm = od["summary"]
+                con.print(f"{name} online: coverage {sm['selective']['coverage']:.1%}, confident accuracy "
+                          f"{_pct(sm['selective']['accuracy'])}, all ticks {sm['accuracy_all']:.1%}",
+                          highlight=False)
+
         with timer.stage("report"):
             config = {
                 "command": opts.command,
@@ -275,6 +315,8 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
             timings["total"] = time.perf_counter() - t_start
             doc = build_results(evaluations, ordered_run_infos(test_runs), machine_info(), config,
                                 failures=sim.failures, timings=timings)
+            doc["online"] = {name: {"report": f"{ONLINE_DIR}/{name}/report.md", "summary": od["summary"]}
+                             for name, od in online.items()}
             save_predictions(stage / PREDICTIONS_FILE, evaluations, force=True)
             record_files(doc, stage, [PREDICTIONS_FILE])
             write_results(stage / RESULTS_FILE, doc, force=True)

@@ -126,7 +126,7 @@ def test_can_samples_decode_frames_and_count_what_does_not_decode():
     assert [round(t, 9) for t, _ in got] == [0.0, 0.2]
     assert got[0][1] == {"Vx_SM": 50.0, "Vy_SM": -1.0}
     assert got[1][1] == pytest.approx({"AVz": 4.0, "Ax_SM": 0.25, "Ay_SM": -0.5})
-    assert counters.frames == 5 and counters.decoded == 2
+    assert counters.total == 5 and counters.decoded == 2
     assert dict(counters.unknown) == {0x7FF: 1} and dict(counters.failed) == {0x120: 2}
     assert "0x7FF x1" in counters.summary() and "2 that did not decode (0x120 x2)" in counters.summary()
 

@@ -294,3 +294,29 @@ def test_help_lists_the_online_commands_in_workflow_order():
     assert "roadsurface stream --model models/nw --input -" in text
     r = invoke("stream", "--help")
     assert "--confidence-threshold" in r.stdout and "--can" in r.stdout
+
+
+def test_tune_online_stores_options_that_load_uses(world, tmp_path):
+    import shutil
+
+    from roadsurface.models.persistence import read_model_doc
+    from roadsurface.online import OnlineEstimator
+
+    model = tmp_path / "nw"
+    shutil.copytree(world.model, model)
+    record = json.loads((model / "training_run.json").read_text())
+    assert record["val_run_ids"]  # tuned on the model's validation runs
+    r = invoke("tune-online", "--model", model, "--runs", world.runs, "--no-progress")
+    assert r.exit_code == 0, r.output
+    saved = json.loads((model / "online_options.json").read_text())
+    assert saved["run_ids"] == record["val_run_ids"]
+    best = min(saved["grid"], key=lambda s: s["log_loss"])
+    assert saved["options"]["evidence_weight"] == best["evidence_weight"]
+    assert "online_options.json" in read_model_doc(model)["files"]  # checksummed with the model
+    est = OnlineEstimator.load(model)
+    assert est.options.confidence_threshold == saved["options"]["confidence_threshold"]
+    assert est.options.evidence_weight == saved["options"]["evidence_weight"]
+    assert OnlineEstimator.load(model, evidence_weight=0.77).options.evidence_weight == 0.77  # flags win
+    # training runs are refused
+    r = invoke("tune-online", "--model", model, "--runs", world.runs, "--split", "trainval", "--no-progress")
+    assert r.exit_code == 2 and "used to train" in r.output

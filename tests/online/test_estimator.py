@@ -220,6 +220,20 @@ def test_gap_longer_than_timeout_resets(est):
     assert after["surface"].iloc[W - 1] == "unknown"  # 0.4 is not confident
 
 
+def test_a_very_long_gap_restarts_the_clock_with_one_reset(est):
+    """A timestamp jump (a paused logger, a CAN clock jumping to the epoch) is one reset, not 10^9 ticks."""
+    from roadsurface.online.estimator import MAX_GAP_S
+
+    frame = pd.concat([make_frame([(2, 30, True)]), make_frame([(2, 30, True)], t0=1.7e9)], ignore_index=True)
+    got = feed_all(est, frame)
+    assert len(got) == 60  # 30 ticks, then 30 on the new clock whose first is the reset
+    i = int(np.flatnonzero(got["state"] == "reset")[0])
+    assert i == 30 and got["time"][i] == 1.7e9
+    assert got["reason"][i].startswith("no sample for") and f"more than {MAX_GAP_S:g} s" in got["reason"][i]
+    assert got["state"][i + 1:i + W].tolist() == ["warming_up"] * (W - 1)
+    _same(est.run(frame), got)
+
+
 def test_nan_and_inf_reset_and_are_not_stored(est):
     data = rows(make_frame([(2, 20, True)]))
     for t, v in data[:15]:
@@ -458,3 +472,24 @@ def test_excitation_against_a_hand_computation():
     np.testing.assert_array_equal(excitation_series(x, 4), window_excitation(views))
     assert excitation_gain([0.05, 0.1, 0.15, 0.2, 0.8, math.nan], 0.1).round(12).tolist() == [0, 0.5, 0.75, 1, 1, 0]
     assert excitation_gain([0.0, 0.3], 0.0).tolist() == [1.0, 1.0]
+
+
+def test_replay_equals_running_with_the_new_options(folders):
+    """``replay`` (tune-online's fast path) gives what ``run`` gives with those options, faults included."""
+    frame = pd.concat([
+        make_frame([(2, 40, True), (2, 20, False), (0, 40, True)], seed=3, t0=0.037, jitter=0.06),
+        make_frame([(1, 30, True)], seed=4, t0=11.0, dt=0.05),
+    ], ignore_index=True)
+    frame.loc[50, "AVz"] = np.nan
+    est = OnlineEstimator.load(folders["calibrated"])
+    details = est.run(frame, details=True)
+    median_e = float(details["excitation"].median())
+    new = {"evidence_weight": 0.05, "change_rate_per_s": 0.2, "excitation_threshold_g": median_e,
+           "confidence_threshold": 0.6}
+    want = OnlineEstimator.load(folders["calibrated"], **new).run(frame, details=True)
+    got = est.replay(details, **new)
+    _same(got, want)
+    assert got["state"].tolist() != details["state"].tolist()  # the threshold moved ticks to holding
+    _same(est.replay(details), details)
+    with pytest.raises(ValueError, match="stale_timeout_s"):
+        est.replay(details, stale_timeout_s=1.0)

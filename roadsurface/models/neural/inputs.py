@@ -26,7 +26,13 @@ def as_windows(X: Any, what: str = "X") -> np.ndarray:
     non-finite value (naming its window, step and channel), ``TypeError`` for
     sparse input.
     """
-    arr = check_array(X, dtype=np.float32, allow_nd=True, ensure_all_finite=False, input_name=what)
+    if (type(X) is np.ndarray and X.dtype == np.float32 and X.ndim == 3 and X.flags.c_contiguous
+            and X.flags.writeable and X.size):
+        # fast path (the online estimator's one window per tick): the checks below, without
+        # check_array's ~0.4 ms of generic validation for an array that is already what it returns
+        arr = X
+    else:
+        arr = check_array(X, dtype=np.float32, allow_nd=True, ensure_all_finite=False, input_name=what)
     if arr.ndim == 2:
         arr = arr[:, None, :]
     if arr.ndim != 3:
