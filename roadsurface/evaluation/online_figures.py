@@ -308,7 +308,10 @@ def plot_delays(path: Path, delays: Sequence[float], excited: Sequence[bool]) ->
     ax.set_xlabel("detection delay (s)")
     ax.set_ylabel("share of changes detected")
     ax.set_title("Detection delay after a surface change", fontsize=10)
-    ax.legend(fontsize=8, loc="lower right")
+    if d.size:
+        ax.legend(fontsize=8, loc="lower right")
+    else:  # runs of one surface each (the thesis's test runs): nothing to detect
+        ax.text(0.5, 0.5, "no surface change in these runs", ha="center", va="center", transform=ax.transAxes)
     ax.grid(alpha=0.3)
     fig.subplots_adjust(left=0.13, right=0.97, top=0.9, bottom=0.15)
     return _save(fig, path)

@@ -938,7 +938,8 @@ def render_online_report(doc: Mapping[str, Any]) -> str:
     lines = [
         f"# Online surface estimate: {cfg['model_name']}",
         "",
-        f"Model `{cfg['model_dir']}` on {len(doc['runs'])} run(s) of `{cfg['runs_dir']}` (split {cfg['split']}), "
+        f"Model `{cfg.get('model_dir', cfg['model_name'])}` on {len(doc['runs'])} run(s) of "
+        f"`{cfg.get('runs_dir', '-')}` (split {cfg.get('split', '-')}), "
         f"{s['ticks']} ticks of {cfg['sample_period_s']:g} s. Estimator options: "
         + ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in opts.items()) + ".",
         "",

@@ -170,7 +170,7 @@ def _pct(x: float | None) -> str:
 
 def _online_evaluations(
     fitted: Sequence[FittedModel], normaliser: Normaliser, window: int, period: float, test_runs: Sequence[Run],
-    folder: Path, max_timelines: int, progress: bool,
+    folder: Path, max_timelines: int, progress: bool, where: dict[str, str],
 ) -> dict[str, dict[str, Any]]:
     """``evaluate-online`` of every fitted model on the test runs, each into ``folder / name``."""
     from ..online import OnlineEstimator
@@ -182,7 +182,9 @@ def _online_evaluations(
                               calibration=fm.calibration, name=fm.name)
         out[fm.name] = write_online_evaluation(
             est, test_runs, folder / fm.name, model_name=fm.name, max_timelines=max_timelines,
-            progress=progress, config={"command": "reproduce", "model_name": fm.name, "split": "test"})
+            progress=progress, config={"command": "reproduce", "model_name": fm.name, "split": "test",
+                                       "model_dir": f"{where['model_root']}/{fm.name}",
+                                       "runs_dir": where["runs_dir"]})
     return out
 
 
@@ -275,7 +277,8 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
 
         with timer.stage("online", f"(the online estimator on the {len(test_runs)} test runs)"):
             online = _online_evaluations(fitted, data.normaliser, opts.window, period, test_runs,
-                                         stage / ONLINE_DIR, 2 if opts.quick else 12, opts.progress)
+                                         stage / ONLINE_DIR, 2 if opts.quick else 12, opts.progress,
+                                         {"runs_dir": str(sim.folder), "model_root": str(out / MODELS_DIR)})
             for name, od in online.items():
                 sm = od["summary"]
                 con.print(f"{name} online: coverage {sm['selective']['coverage']:.1%}, confident accuracy "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from dataclasses import dataclass, field
 
 import pytest
@@ -109,7 +111,15 @@ def test_reproduce_end_to_end_with_a_stand_in_simulator(tmp_path, monkeypatch, c
     assert doc["config"]["n_train_runs"] + doc["config"]["n_val_runs"] == 8
     assert set(doc["timings"]) >= {"simulate", "windows", "train lstm", "evaluate", "report", "total"}
     assert doc["machine"]["usable_cores"] >= 1 and doc["machine"]["cpu_model"]
-    assert "spun out" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "spun out" in report
+    # the online stage: every model run as the online estimator on the test runs, linked from the report
+    assert set(doc["online"]) == set(rp.MODEL_NAMES) and "online" in doc["timings"]
+    for name in rp.MODEL_NAMES:
+        online = json.loads((out / "online" / name / "online.json").read_text())
+        assert online["summary"] == doc["online"][name]["summary"]
+        assert online["summary"]["ticks"] > 0 and (out / "online" / name / "figures" / "reliability.png").exists()
+        assert f"(online/{name}/report.md)" in report
     with pytest.raises(OutputExistsError, match="results.json"):
         rp.reproduce(opts)
     assert fake.calls == 1  # refused before simulating anything
