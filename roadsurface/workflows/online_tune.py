@@ -42,7 +42,12 @@ from .online_eval import truth_at_ticks
 
 EVIDENCE_WEIGHTS: tuple[float, ...] = (0.02, 0.05, 0.1, 0.2, 0.4)
 CHANGE_RATES_PER_S: tuple[float, ...] = (1 / 300, 1 / 60, 1 / 20)
-EXCITATION_THRESHOLDS_G: tuple[float, ...] = (0.0, 0.03, 0.06, 0.1, 0.15)
+EXCITATION_THRESHOLDS_G: tuple[float, ...] = (0.03, 0.06, 0.1, 0.15)
+"""Candidate excitation thresholds (g). None is 0: a window with no lateral or longitudinal
+acceleration carries no friction information (on the transitions validation runs the LSTM's
+windows under 0.03 g were right 51 % of the time, about chance, against 88-90 % from 0.03 to 0.2 g;
+``excitation_bins`` of the result), and a zero threshold would let them move the belief."""
+EXCITATION_BINS_G: tuple[float, ...] = (0.0, 0.03, 0.06, 0.1, 0.2, 0.4, 0.7, math.inf)
 CONFIDENCE_GRID: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.99, 0.995, 0.999)
 TARGET_ACCURACY = 0.98
 """Accuracy the confident estimates should reach on the validation runs (issue 12's goal)."""
@@ -73,6 +78,23 @@ def _selective(frames: Sequence[Any], truths: Sequence[np.ndarray], threshold: f
         if pick.any():
             right += int((np.argmax(P[pick], axis=1) == y[pick]).sum())
     return (right / covered if covered else math.nan), (covered / total if total else 0.0)
+
+
+def excitation_bins(details: Sequence[Any], truths: Sequence[np.ndarray]) -> list[dict[str, Any]]:
+    """Share of windows and accuracy of the calibrated window estimate per excitation band (:data:`EXCITATION_BINS_G`)."""
+    e = np.concatenate([d["excitation"].to_numpy(dtype=np.float64) for d in details]) if details else np.zeros(0)
+    q = (np.concatenate([d[[f"win_p_{s}" for s in SURFACE_NAMES]].to_numpy(dtype=np.float64) for d in details])
+         if details else np.zeros((0, 3)))
+    y = np.concatenate(list(truths)) if truths else np.zeros(0, dtype=np.int64)
+    ok = np.isfinite(e) & np.isfinite(q).all(axis=1) & (y >= 0)
+    e, q, y = e[ok], q[ok], y[ok]
+    out = []
+    for lo, hi in itertools.pairwise(EXCITATION_BINS_G):
+        m = (e >= lo) & (e < hi)
+        out.append({"from_g": lo, "to_g": hi, "share": float(m.mean()) if e.size else 0.0,
+                    "accuracy": float((np.argmax(q[m], axis=1) == y[m]).mean()) if m.any() else None,
+                    "mean_confidence": float(q[m].max(axis=1).mean()) if m.any() else None})
+    return out
 
 
 def tune_online(
@@ -170,6 +192,7 @@ def tune_online(
         "validation": {"log_loss": best["log_loss"], "ticks": best["ticks"], "accuracy": pick["accuracy"],
                        "coverage": pick["coverage"], "false_changes": fc.to_dict()},
         "confidence_sweep": sweep,
+        "excitation_bins": excitation_bins(details, truths),
         "grid": scores,
         "run_ids": [r.run_id for r in runs],
         "calibrated": base.calibrated,

@@ -313,6 +313,8 @@ def test_tune_online_stores_options_that_load_uses(world, tmp_path):
     best = min(saved["grid"], key=lambda s: s["log_loss"])
     assert saved["options"]["evidence_weight"] == best["evidence_weight"]
     assert "online_options.json" in read_model_doc(model)["files"]  # checksummed with the model
+    assert saved["options"]["excitation_threshold_g"] > 0  # an unexcited window never counts as evidence
+    assert sum(b["share"] for b in saved["excitation_bins"]) == pytest.approx(1.0)
     est = OnlineEstimator.load(model)
     assert est.options.confidence_threshold == saved["options"]["confidence_threshold"]
     assert est.options.evidence_weight == saved["options"]["evidence_weight"]
