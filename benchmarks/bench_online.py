@@ -208,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=2, help="timings of batch and run (the best counts)")
     p.add_argument("--lstm-epochs", type=int, default=2)
     p.add_argument("--no-lstm", action="store_true")
+    p.add_argument("--model", type=Path, action="append", default=[],
+                   help="a saved model folder to measure instead of the small models trained here "
+                        "(repeatable; its own normaliser and calibration are used)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("bench_out"))
     p.add_argument("--force", action="store_true", help="replace an existing bench_online.json")
@@ -235,14 +238,26 @@ def main(argv: list[str] | None = None) -> int:
         windows = all_windows(frame, norm, window)
         log(f"{len(train)} training runs, stream of {len(frame):,} ticks from {len(test)} test runs, "
             f"{len(windows):,} windows")
-        models = fit_models(train, norm, window, args)
-        ws = models.pop("_train_windows")
-        prior = models.pop("_prior")
         res: dict[str, Any] = {"python": sys.version.split()[0], "threads": 1, "period_s": period,
-                               "window": window, "n_train_windows": len(ws), "models": {}}
-        for name, model in models.items():
-            cal = fit_calibration(model_proba(model, ws.X), ws.surface, prior)  # timing only: fit on train
-            res["models"][name] = measure(name, model, norm, frame, windows, cal, args, period, window)
+                               "window": window, "models": {}}
+        if args.model:
+            from roadsurface.models.bundle import load_bundle
+
+            for folder in args.model:
+                b = load_bundle(folder)
+                w = int(b.doc.get("window") or window)
+                res["models"][folder.name] = measure(folder.name, b.model, b.normaliser, frame,
+                                                     all_windows(frame, b.normaliser, w), b.calibration, args,
+                                                     period, w)
+                res["models"][folder.name]["n_train_windows"] = b.record.get("n_train_windows")
+        else:
+            models = fit_models(train, norm, window, args)
+            ws = models.pop("_train_windows")
+            prior = models.pop("_prior")
+            res["n_train_windows"] = len(ws)
+            for name, model in models.items():
+                cal = fit_calibration(model_proba(model, ws.X), ws.surface, prior)  # timing only: fit on train
+                res["models"][name] = measure(name, model, norm, frame, windows, cal, args, period, window)
     res["total_s"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(out, res, force=args.force)

@@ -180,7 +180,10 @@ def surface_changes(
     Returns
     -------
     ndarray of int64
-        Tick indices ``c`` with ``y[c] != y[c - 1]`` that qualify.
+        The first tick off the old surface of each change between two
+        stretches that hold (short stretches in between, such as the ticks
+        of a crossing where the wheels straddle two surfaces, are part of the
+        change; a short excursion that returns to the same surface is none).
 
     Examples
     --------
@@ -189,13 +192,35 @@ def surface_changes(
     """
     t = _times(times)
     y = _labels(true_surface, t.size, "true_surface")
+    return np.asarray([c for c, _, _ in _stable_changes(t, y, min_dwell_s)], dtype=np.int64)
+
+
+def _stable_changes(t: np.ndarray, y: np.ndarray, min_dwell_s: float) -> list[tuple[int, int, int]]:
+    """``(first tick off the old surface, old surface, new surface)`` of each change between stable stretches.
+
+    A stretch is stable when it holds for ``min_dwell_s`` (the last one: to
+    the end). The few ticks in between - a car crossing from dry to ice has
+    its four wheels on both for a moment, and their mean friction reads
+    "wet" - belong to the change, which starts where the old surface ends.
+    """
     if t.size < 2:
-        return np.zeros(0, dtype=np.int64)
-    edges = np.flatnonzero(y[1:] != y[:-1]) + 1
-    ends = np.append(t[edges[1:]], t[-1]) if edges.size else np.zeros(0)
-    keep = [int(c) for c, end in zip(edges, ends, strict=True)
-            if y[c] != UNKNOWN and y[c - 1] != UNKNOWN and end - t[c] >= min_dwell_s - 1e-9]
-    return np.asarray(keep, dtype=np.int64)
+        return []
+    starts = np.concatenate([[0], np.flatnonzero(y[1:] != y[:-1]) + 1])
+    ends = np.append(t[starts[1:]], t[-1])
+    out: list[tuple[int, int, int]] = []
+    stable = int(y[0])
+    pending: int | None = None
+    for k, (c, end) in enumerate(zip(starts, ends, strict=True)):
+        if k == 0:
+            continue
+        label = int(y[c])
+        if label == UNKNOWN or end - t[c] < min_dwell_s - 1e-9:
+            pending = int(c) if pending is None else pending
+            continue
+        if label != stable and stable != UNKNOWN:
+            out.append((int(c) if pending is None else pending, stable, label))
+        stable, pending = label, None
+    return out
 
 
 @dataclass(frozen=True)
@@ -275,17 +300,16 @@ def detection_delays(
     e = np.full(t.size, np.nan) if excitation is None else np.asarray(excitation, dtype=np.float64)
     if e.shape != t.shape:
         raise ValueError(f"excitation must have one value per tick ({t.size}), got shape {e.shape}")
-    all_edges = np.flatnonzero(y[1:] != y[:-1]) + 1
+    changes = _stable_changes(t, y, min_dwell_s)
     out = []
-    for c in surface_changes(t, y, min_dwell_s):
-        later = all_edges[all_edges > c]
-        stop = int(later[0]) if later.size else t.size
-        hits = np.flatnonzero(r[c:stop] == y[c])
+    for j, (c, before, after) in enumerate(changes):
+        stop = changes[j + 1][0] if j + 1 < len(changes) else t.size
+        hits = np.flatnonzero(r[c:stop] == after)
         delay = round(float(t[c + hits[0]] - t[c]), 9) if hits.size else math.nan  # 0.3, not 0.30000000000000071
         near = (t >= t[c]) & (t < t[c] + excited_within_s)
         with np.errstate(invalid="ignore"):
             excited = bool(math.isfinite(excitation_threshold) and np.any(e[near] >= excitation_threshold))
-        out.append(SurfaceChange(float(t[c]), SURFACE_NAMES[y[c - 1]], SURFACE_NAMES[y[c]], delay, excited))
+        out.append(SurfaceChange(float(t[c]), SURFACE_NAMES[before], SURFACE_NAMES[after], delay, excited))
     return out
 
 

@@ -10,9 +10,12 @@ a grid, and keeps:
    that minimise the **log loss of the fused belief** over the validation
    ticks that have one (a proper scoring rule: it rewards a belief that is
    right and as sure as it should be, so it also calibrates the fused output);
-2. then the smallest ``confidence_threshold`` of :data:`CONFIDENCE_GRID`
-   whose confident ticks (surface reported) reach ``target_accuracy`` on the
-   validation runs; when none does, the one with the highest accuracy.
+2. then, among the thresholds of :data:`CONFIDENCE_GRID` that leave a surface
+   reported on at least :data:`MIN_COVERAGE` of the validation ticks, the
+   smallest whose confident ticks reach ``target_accuracy``; when none does,
+   the most accurate of them (an estimator that answers on 5 % of the ticks
+   is not useful however accurate; when no threshold has that coverage,
+   the lowest of the grid).
 
 The choice is written to the model folder as ``online_options.json``
 (checksummed in ``model.json``), which :meth:`OnlineEstimator.load` then uses
@@ -49,6 +52,8 @@ windows under 0.03 g were right 51 % of the time, about chance, against 88-90 % 
 ``excitation_bins`` of the result), and a zero threshold would let them move the belief."""
 EXCITATION_BINS_G: tuple[float, ...] = (0.0, 0.03, 0.06, 0.1, 0.2, 0.4, 0.7, math.inf)
 CONFIDENCE_GRID: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 0.97, 0.99, 0.995, 0.999)
+MIN_COVERAGE = 0.2
+"""A confidence threshold must leave a surface reported on at least this share of the validation ticks."""
 TARGET_ACCURACY = 0.98
 """Accuracy the confident estimates should reach on the validation runs (issue 12's goal)."""
 
@@ -176,9 +181,14 @@ def tune_online(
     for c in CONFIDENCE_GRID:
         acc, cov = _selective(frames, truths, c)
         sweep.append({"confidence_threshold": c, "accuracy": acc, "coverage": cov})
-    reaching = [s for s in sweep if not math.isnan(s["accuracy"]) and s["accuracy"] >= target_accuracy]
-    pick = reaching[0] if reaching else max(
-        (s for s in sweep if not math.isnan(s["accuracy"])), key=lambda s: s["accuracy"], default=sweep[-1])
+    usable = [s for s in sweep if not math.isnan(s["accuracy"]) and s["coverage"] >= MIN_COVERAGE]
+    reaching = [s for s in usable if s["accuracy"] >= target_accuracy]
+    if reaching:
+        pick = reaching[0]
+    elif usable:
+        pick = max(usable, key=lambda s: s["accuracy"])
+    else:
+        pick = sweep[0]
     chosen["confidence_threshold"] = pick["confidence_threshold"]
     final = [base.replay(d, **chosen) for d in details]
     fc = om.FalseChanges(0, 0, 0.0)
@@ -203,8 +213,9 @@ def tune_online(
         f"confidence threshold {chosen['confidence_threshold']:g} (fused log loss {best['log_loss']:.3f}; "
         f"confident ticks {pick['coverage']:.1%} at accuracy {pick['accuracy']:.1%})", highlight=False)
     if not reaching:
-        con.print(f"no confidence threshold reaches {target_accuracy:.0%} on the validation runs; "
-                  "the most accurate one is kept", highlight=False)
+        con.print(f"no confidence threshold reaches {target_accuracy:.0%} on the validation runs with at "
+                  f"least {MIN_COVERAGE:.0%} of the ticks reported; the most accurate such one is kept",
+                  highlight=False)
     if write:
         def put(tmp: Path) -> None:
             write_json(tmp / ONLINE_OPTIONS_FILE, result, force=True)

@@ -64,9 +64,19 @@ def test_a_change_not_detected_before_the_next_one_counts_as_never_detected():
 def test_a_short_stretch_is_no_change_of_its_own():
     t = np.arange(100) * 0.1
     y = np.where((t >= 4) & (t < 5), DRY, ICE)  # 1 s of dry inside ice
-    assert om.surface_changes(t, y, min_dwell_s=3.0).tolist() == [50]  # back to ice, which then holds 4.9 s
+    assert om.surface_changes(t, y, min_dwell_s=3.0).tolist() == []  # ice, a blip, ice again: no change
     assert om.surface_changes(t, y, min_dwell_s=0.5).tolist() == [40, 50]
     assert om.surface_changes(t, y, min_dwell_s=6.0).tolist() == []
+
+
+def test_the_ticks_of_a_crossing_belong_to_the_change():
+    """Dry to ice: for two ticks the four wheels' mean friction reads wet; the change is dry -> ice from the first."""
+    t = np.arange(100) * 0.1
+    y = np.where(t < 4, DRY, np.where(t < 4.2, WET, ICE))
+    assert om.surface_changes(t, y, min_dwell_s=3.0).tolist() == [40]
+    reported = np.where(t < 5, DRY, ICE)
+    (c,) = om.detection_delays(t, y, reported, min_dwell_s=3.0)
+    assert (c.before, c.after, c.time_s) == ("dry", "ice", 4.0) and c.delay_s == pytest.approx(1.0)
 
 
 def test_false_changes_per_hour_by_hand():
