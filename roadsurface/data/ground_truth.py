@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .catalog import MANEUVERS
+from .catalog import ALL_MANEUVERS
 from .problems import Problem
 from .runs import Run
 from .samples import CsvData, _fmt
@@ -43,8 +43,8 @@ class RunInfo:
             Surface.parse(self.surface)
         if self.mu is not None and not (0.0 < self.mu <= 2.0):
             raise ValueError(f"--mu must lie in (0, 2], got {self.mu}")
-        if self.maneuver is not None and self.maneuver not in MANEUVERS:
-            raise ValueError(f"--maneuver {self.maneuver!r}: expected one of {', '.join(MANEUVERS)}")
+        if self.maneuver is not None and self.maneuver not in ALL_MANEUVERS:
+            raise ValueError(f"--maneuver {self.maneuver!r}: expected one of {', '.join(ALL_MANEUVERS)}")
         if self.target_speed_kmh is not None and not (0.0 < self.target_speed_kmh <= 400.0):
             raise ValueError(f"--target-speed must lie in (0, 400] km/h, got {self.target_speed_kmh}")
 

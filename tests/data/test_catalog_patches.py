@@ -133,3 +133,11 @@ def test_cache_key_depends_on_the_patches() -> None:
     none = Catalog.from_records([_row(run_id="a")], "mem")
     assert catalog_sha256(one) == catalog_sha256(same)
     assert len({catalog_sha256(one), catalog_sha256(other), catalog_sha256(none)}) == 3
+
+
+def test_logs_of_plain_driving_can_be_imported_with_their_maneuver():
+    from roadsurface.data.ground_truth import RunInfo
+
+    assert RunInfo(maneuver="constant_speed").maneuver == "constant_speed"
+    with pytest.raises(ValueError, match="--maneuver 'cruise': expected one of .*random_inputs"):
+        RunInfo(maneuver="cruise")
