@@ -347,6 +347,41 @@ class FrameCounts:
         return sum(self.failed.values())
 
 
+def dbc_signals(db: Any) -> tuple[list[str], dict[str, str], dict[str, tuple[Any, Any]]]:
+    """The signals of a CAN database by the names a column map uses.
+
+    A signal is named by its plain name where only one message has it, else
+    ``Message.Signal``; ``Message.Signal`` is always accepted as an alias.
+
+    Returns
+    -------
+    names : list of str
+        One name per signal, in the database's order.
+    aliases : dict
+        ``Message.Signal`` -> name, for the signals named plainly.
+    lookup : dict
+        Name -> ``(message, signal)``.
+    """
+    owners: dict[str, list[Any]] = defaultdict(list)
+    for msg in db.messages:
+        for sig in msg.signals:
+            owners[sig.name].append(msg)
+    names: list[str] = []
+    aliases: dict[str, str] = {}
+    lookup: dict[str, tuple[Any, Any]] = {}
+    for msg in db.messages:
+        for sig in msg.signals:
+            qualified = f"{msg.name}.{sig.name}"
+            key = sig.name if len(owners[sig.name]) == 1 else qualified
+            if key in lookup:  # two messages of one name: the first counts
+                continue
+            names.append(key)
+            lookup[key] = (msg, sig)
+            if key != qualified:
+                aliases[qualified] = key
+    return names, aliases, lookup
+
+
 def frame_ids(counts: Counter[int], limit: int = 5) -> str:
     """The most frequent frame ids of ``counts`` as text, e.g. ``"0x100 x3, 0x7FF x1"``."""
     parts = [f"0x{i:X} x{n}" for i, n in counts.most_common(limit)]
@@ -372,22 +407,7 @@ def read_can_log(path: str | Path, options: ImportOptions | None = None) -> tupl
     dbc_path = Path(opts.dbc) if opts.dbc is not None else DEFAULT_DBC
     if not _check_file(p, report):
         return None, report, {}
-    # the DBC's signals: plain names where unique, Message.Signal always accepted
-    owners: dict[str, list[Any]] = defaultdict(list)
-    for msg in db.messages:
-        for s in msg.signals:
-            owners[s.name].append(msg)
-    names: list[str] = []
-    aliases: dict[str, str] = {}
-    lookup: dict[str, tuple[Any, Any]] = {}
-    for msg in db.messages:
-        for s in msg.signals:
-            qualified = f"{msg.name}.{s.name}"
-            key = s.name if len(owners[s.name]) == 1 else qualified
-            names.append(key)
-            lookup[key] = (msg, s)
-            if key != qualified:
-                aliases[qualified] = key
+    names, aliases, lookup = dbc_signals(db)
     targets, problems, notes = match_signals(names, opts.mapping, file, f"the signals of {dbc_path.name}",
                                              aliases)
     report.extend(problems)

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..data.surfaces import N_SURFACES, SURFACE_NAMES
+from ..data.surfaces import N_SURFACES, Surface
 
 CALIBRATION_FILE = "calibration.json"
 """File name of a model's calibration inside its folder."""
@@ -64,6 +64,35 @@ def _as_proba(proba: npt.ArrayLike, what: str = "proba") -> npt.NDArray[np.float
     if p.ndim != 2 or p.shape[1] != N_SURFACES:
         raise ValueError(f"{what} must have shape (n, {N_SURFACES}), got {p.shape}")
     return p
+
+
+def surface_columns(classes: Any) -> npt.NDArray[np.int64]:
+    """Surface index (0 ice, 1 wet, 2 dry) of each class label of a model (``classes_``).
+
+    Labels are the integers 0-2 (integral floats too) or the names ``"ice"``,
+    ``"wet"``, ``"dry"`` in any case; the one mapping that :func:`surface_proba`
+    and the online estimator use.
+
+    Raises
+    ------
+    ValueError
+        A label that is no surface, or a surface named twice.
+
+    Examples
+    --------
+    >>> surface_columns(["Dry", "ice"]).tolist()
+    [2, 0]
+    """
+    cols = []
+    for c in np.asarray(classes).ravel().tolist():
+        label = int(c) if isinstance(c, float) and c.is_integer() else c
+        try:
+            cols.append(int(Surface.parse(label)))
+        except ValueError:
+            raise ValueError(f"model class {c!r} is not a surface (ice, wet, dry or 0, 1, 2)") from None
+    if len(set(cols)) != len(cols):
+        raise ValueError(f"model classes {np.asarray(classes).tolist()} name a surface twice")
+    return np.asarray(cols, dtype=np.int64)
 
 
 def surface_proba(model: Any, X: Any) -> npt.NDArray[np.float64] | None:
@@ -106,22 +135,11 @@ def surface_proba(model: Any, X: Any) -> npt.NDArray[np.float64] | None:
     classes = getattr(model, "classes_", None)
     if classes is None:
         return p if p.shape[1] == N_SURFACES else None
-    cls = np.asarray(classes)
-    if cls.shape != (p.shape[1],):
+    try:
+        idx = surface_columns(classes)
+    except ValueError:
         return None
-    if cls.dtype.kind in "US":
-        names = [str(c).strip().lower() for c in cls]
-        if not set(names) <= set(SURFACE_NAMES):
-            return None
-        idx = np.asarray([SURFACE_NAMES.index(c) for c in names], dtype=np.int64)
-    else:
-        try:
-            idx = cls.astype(np.int64)
-        except (TypeError, ValueError):
-            return None
-        if not np.array_equal(idx, cls) or not np.isin(idx, np.arange(N_SURFACES)).all():
-            return None
-    if len(set(idx.tolist())) != len(idx):
+    if idx.shape != (p.shape[1],):
         return None
     if np.array_equal(idx, np.arange(N_SURFACES)):
         return p

@@ -44,7 +44,7 @@ from typing import Any
 
 from .._warn import warn
 from ..data.channels import CHANNEL_NAMES
-from ..data.logformats import FrameCounts, frame_ids, match_signals
+from ..data.logformats import FrameCounts, dbc_signals, frame_ids, match_signals
 
 DEFAULT_INTERFACE = "socketcan"
 """python-can interface used when none is given."""
@@ -76,7 +76,8 @@ class CanCounters(FrameCounts):
 
         Examples
         --------
-        >>> CanCounters(frames=10, decoded=8, unknown=Counter({0x7FF: 2})).summary()
+        >>> from collections import Counter
+        >>> CanCounters(total=10, decoded=8, unknown=Counter({0x7FF: 2})).summary()
         '10 CAN frame(s): 8 decoded, 2 with an id not in the database (0x7FF x2)'
         """
         parts = [f"{self.decoded} decoded"]
@@ -123,23 +124,7 @@ def channel_signals(
     >>> sorted(channel_signals(load_dbc()))  # the shipped DBC: five messages
     [256, 272, 288, 304, 320]
     """
-    owners: dict[str, list[Any]] = {}
-    for msg in db.messages:
-        for s in msg.signals:
-            owners.setdefault(s.name, []).append(msg)
-    names: list[str] = []
-    aliases: dict[str, str] = {}
-    lookup: dict[str, tuple[Any, Any]] = {}
-    for msg in db.messages:
-        for s in msg.signals:
-            qualified = f"{msg.name}.{s.name}"
-            key = s.name if len(owners[s.name]) == 1 else qualified
-            if key in lookup:
-                continue
-            names.append(key)
-            lookup[key] = (msg, s)
-            if key != qualified:
-                aliases[qualified] = key
+    names, aliases, lookup = dbc_signals(db)
     targets, problems, _notes = match_signals(names, dict(mapping or {}), where, "the database's signals", aliases)
     if problems:
         missing = [p.column for p in problems if p.code == "missing_channel"]

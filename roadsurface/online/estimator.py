@@ -51,7 +51,7 @@ from ..data.channels import CHANNEL_NAMES, G_STANDARD, to_si
 from ..data.surfaces import N_SURFACES, NOMINAL_MU, SURFACE_NAMES, Surface
 from ..data.windows import DEFAULT_WINDOW, Normaliser
 from ..models.bundle import load_bundle
-from ..models.calibration import Calibration
+from ..models.calibration import Calibration, surface_columns
 from .clock import (
     ChannelHold,
     TickClock,
@@ -254,17 +254,7 @@ def read_options_file(folder: str | Path) -> dict[str, Any]:
 def _class_columns(model: Any) -> npt.NDArray[np.int64]:
     """Surface index of each of the model's classes (``classes_``; none: ice, wet, dry)."""
     classes = getattr(model, "classes_", None)
-    if classes is None:
-        return np.arange(N_SURFACES, dtype=np.int64)
-    cols = []
-    for c in np.asarray(classes).tolist():
-        try:
-            cols.append(int(Surface.parse(c)))
-        except ValueError:
-            raise ValueError(f"model class {c!r} is not a surface (ice, wet, dry or 0, 1, 2)") from None
-    if len(set(cols)) != len(cols):
-        raise ValueError(f"model classes {np.asarray(classes).tolist()} name a surface twice")
-    return np.asarray(cols, dtype=np.int64)
+    return np.arange(N_SURFACES, dtype=np.int64) if classes is None else surface_columns(classes)
 
 
 def model_proba(model: Any, windows: npt.ArrayLike, columns: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float64]:

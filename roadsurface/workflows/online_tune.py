@@ -34,10 +34,11 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from .._io import write_json
+from .._io import read_json, write_json
 from ..data.run_folders import read_runs
 from ..data.surfaces import SURFACE_NAMES
 from ..evaluation import online_metrics as om
+from ..models.bundle import TRAINING_RECORD
 from ..models.persistence import replace_model_files
 from ..online.estimator import ONLINE_OPTIONS_FILE, OnlineEstimator
 from .calibrate import choose_calibration_runs
@@ -148,12 +149,8 @@ def tune_online(
     if not 0.0 < target_accuracy <= 1.0:
         raise ValueError(f"target accuracy must lie in (0, 1], got {target_accuracy}")
     base = OnlineEstimator.load(model_dir)
-    record: dict[str, Any] = {}
-    rec_path = Path(model_dir) / "training_run.json"
-    if rec_path.exists():
-        from .._io import read_json
-
-        record = dict(read_json(rec_path))
+    rec_path = Path(model_dir) / TRAINING_RECORD
+    record: dict[str, Any] = dict(read_json(rec_path)) if rec_path.exists() else {}
     runs = choose_calibration_runs(list(read_runs(runs_dir)), split, record, runs_dir, model_dir, con)
     period = base.sample_period_s
     details, truths = [], []
