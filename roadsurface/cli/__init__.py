@@ -14,7 +14,16 @@ import os
 import typer
 
 from .. import __version__
-from . import data_cmds, eval_cmds, lstm_cmds, model_cmds, online_cmds, pendulum_cmds, sim_cmds
+from . import (
+    bench_cmds,
+    data_cmds,
+    eval_cmds,
+    lstm_cmds,
+    model_cmds,
+    online_cmds,
+    pendulum_cmds,
+    sim_cmds,
+)
 from ._common import DEBUG_ENV, RoadsurfaceGroup
 
 HELP = """Road surface (ice / wet / dry) and grip estimation from the sensors every production car has.
@@ -67,11 +76,11 @@ def _root(
         os.environ[DEBUG_ENV] = "1"
 
 
-for _module in (data_cmds, sim_cmds, eval_cmds, lstm_cmds, model_cmds, online_cmds, pendulum_cmds):
+for _module in (data_cmds, sim_cmds, eval_cmds, bench_cmds, lstm_cmds, model_cmds, online_cmds, pendulum_cmds):
     _module.register(app)
 
 WORKFLOW_ORDER = ("catalog", "simulate", "import", "validate", "inspect", "plot-run", "train", "tune",
-                  "calibrate", "evaluate", "tune-online", "evaluate-online", "predict", "stream", "export", "reproduce",
+                  "calibrate", "evaluate", "benchmark", "tune-online", "evaluate-online", "predict", "stream", "export", "reproduce",
                   "pendulum")
 """Subcommands in ``--help`` in the order of the workflow (sub-apps such as ``examples`` follow)."""
 app.registered_commands.sort(

@@ -318,7 +318,8 @@ def _catalog_totals(df: pd.DataFrame) -> str:
 def catalog_cmd(
     source: str = typer.Argument(
         "thesis", help="thesis (the shipped Tables 5.3-5.5 catalog), transitions (surface changes during "
-                       "every maneuver) or a .csv/.toml file."),
+                       "every maneuver), protocol (the large balanced evaluation catalog: 300 test, 240 train, "
+                       "60 validation runs) or a .csv/.toml file."),
     fmt: CatalogFormat = typer.Option(CatalogFormat.table, "--format", help="table (Rich) or csv (to stdout)."),
     split: str | None = typer.Option(None, help="Only rows of this split: trainval, train, val or test."),
 ) -> None:
@@ -329,6 +330,8 @@ def catalog_cmd(
     `roadsurface catalog my.csv` reads back.
 
     Example: roadsurface catalog transitions --split test
+
+    Example: roadsurface catalog protocol --split test --format csv > protocol_test.csv
     """
     if split is not None and split not in SPLITS:
         fail(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")

@@ -134,8 +134,14 @@ def register(app: typer.Typer) -> None:
 
     @app.command("train")
     def train_cmd(
-        model: str = typer.Option(..., "--model", "-m", help="'lstm' or 'nw' (Nadaraya-Watson)."),
+        model: str = typer.Option(..., "--model", "-m", help="lstm, nw (Nadaraya-Watson), slip_slope, logistic, "
+                                  "lightgbm, cnn, ensemble, or the baselines majority and speed_only "
+                                  "(docs/leaderboard.md compares them)."),
         runs: Path = typer.Option(..., "--runs", help="Run folder (or one .parquet); runs of split 'test' are not used."),
+        features: str | None = typer.Option(None, "--features", help="Inputs of the model: 'raw' (the 15 channels), "
+                                            "'derived' (wheel slips, Fx/Fz per axle, lateral utilisation, yaw-rate "
+                                            "error, excitation: docs/features.md) or 'both'. Default: the model's "
+                                            "own (lstm, nw: raw; logistic, lightgbm, cnn: both)."),
         out: Path = typer.Option(..., "--out", "-o", help="Folder to save the model in."),
         preset: str = typer.Option("fast", help="LSTM training preset: 'fast' or 'thesis'."),
         epochs: int | None = typer.Option(None, help="Override the LSTM preset's epochs."),
@@ -169,9 +175,13 @@ def register(app: typer.Typer) -> None:
         --force replaces only an earlier model folder (one holding model.json),
         once the new model is complete; never another folder, nor the runs.
 
+        Models that predict mu (all but lstm and the majority baseline) also
+        get a 90 % conformal mu interval calibrated on the validation runs.
+
         \b
         Examples:
           roadsurface train --model nw --runs runs/ --out models/nw
+          roadsurface train --model lightgbm --features both --runs runs/ --out models/gbm
           roadsurface train --model lstm --runs runs/ --out models/lstm --params tune/best_params.json
         """
         from ..evaluation.scoring import PipelineError
@@ -194,7 +204,7 @@ def register(app: typer.Typer) -> None:
                 rec = train(
                     model, runs, out, preset=preset, seed=seed, normalisation=norm,
                     window=window, val_fraction=val_fraction, bandwidth=bandwidth, n_neighbors=neighbors,
-                    tune=tune, lstm_params=lstm_params, backend=backend, force=force,
+                    tune=tune, lstm_params=lstm_params, backend=backend, features=features, force=force,
                     progress=progress, console=err_console,
                 )
         except PipelineError as exc:

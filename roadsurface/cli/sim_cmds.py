@@ -15,7 +15,7 @@ def simulate(
     catalog: str = typer.Option(
         "thesis", "--catalog",
         help="'thesis' for the 146 runs of Tables 5.3-5.5, 'transitions' for surface changes during every "
-             "maneuver, or a catalog CSV/TOML file.",
+             "maneuver, 'protocol' for the large balanced evaluation catalog (600 runs), or a catalog CSV/TOML file.",
     ),
     split: str | None = typer.Option(None, "--split", help="Only rows of this split (trainval, train, val or test)."),
     only: list[str] | None = typer.Option(None, "--only", help="Only this run id (repeat for several)."),
@@ -38,6 +38,8 @@ def simulate(
     Example: roadsurface simulate --catalog thesis --split test --out runs/test
 
     Example: roadsurface simulate --catalog transitions --jobs 2 --out runs/transitions
+
+    Example: roadsurface simulate --catalog protocol --jobs 2 --out runs/protocol
     """
     from .._io import check_output_dir
     from ..data.catalog import Catalog

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -254,8 +254,13 @@ def _unlisted_warning(root: Path, unlisted: list[str]) -> str:
     )
 
 
-def read_runs(folder: str | Path) -> RunSet:
+def read_runs(folder: str | Path, splits: Collection[str | None] | None = None) -> RunSet:
     """Read every run of a folder: those its manifest lists, else every ``*.parquet``.
+
+    ``splits``: read only the runs whose manifest ``split`` is one of these
+    (``None`` in it: runs without a split), without opening the other run
+    files, so that a workflow can prove it read no test run before its final
+    evaluation; the folder must then have a manifest.
 
     A single ``.parquet`` file is read as a one-run set. With a manifest, each
     listed file is read once and checked against the manifest's ``sha256``
@@ -268,6 +273,8 @@ def read_runs(folder: str | Path) -> RunSet:
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no such run folder or file")
     entries = _load_manifest(root)
+    if entries is None and splits is not None:
+        raise RunFormatError(f"{root}: has no {MANIFEST_NAME}, so its runs cannot be chosen by split")
     if entries is None:
         files = [root / n for n in _unlisted(root, set())]
         if not files:
@@ -278,6 +285,9 @@ def read_runs(folder: str | Path) -> RunSet:
         warn(_unlisted_warning(root, unlisted))
     if not entries:
         raise RunFormatError(f"{root / MANIFEST_NAME}: lists no runs")
+    if splits is not None:
+        wanted = set(splits)
+        entries = [e for e in entries if e.get("split") in wanted]
     runs = []
     for e in entries:
         f = root / e["file"]

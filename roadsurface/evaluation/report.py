@@ -56,6 +56,7 @@ from .formatting import fmt_duration, fmt_kb, fmt_pct, fmt_seconds, model_label 
 from .machine import describe  # noqa: E402
 from .metrics import DRASTICALLY_DIFFERENT_MANEUVERS  # noqa: E402
 from .reference import MANEUVER_TITLES  # noqa: E402
+from .results import is_baseline  # noqa: E402
 
 NOMINAL_MU_BY_NAME = {s.label: s.nominal_mu for s in Surface}
 LINEAR_GRIP_SHARE = 0.8
@@ -491,7 +492,7 @@ def write_report(
         ("accuracy per run", partial(plot_accuracy_bars, results, figs / "accuracy_per_run.png")),
         ("costs", partial(plot_costs, results, figs / "costs.png")),
     ]
-    for name in names:
+    for name in [n for n in names if not is_baseline(n)]:  # baselines: in the tables only
         lab = model_label(name, results["models"][name])
         jobs.append((f"confusion {name}", partial(
             plot_confusion, results["summary"][name]["confusion_matrix"], lab, figs / f"confusion_{_safe(name)}.png")))
@@ -565,12 +566,12 @@ def render_markdown(
         table_run_times(results), "",
         "## Confusion matrices", "",
     ]
-    for name in names:
+    for name in [n for n in names if not is_baseline(n)]:
         lines += [f"![{model_label(name, results['models'][name])}](figures/confusion_{_safe(name)}.png)", ""]
     lines += probability_section(results, reliability_figure)
     lines += online_section(results)
     lines += ["## Predicted surfaces per test run (Figures 5.5-5.28)", ""]
-    for name in names:
+    for name in [n for n in names if not is_baseline(n)]:
         lines += [f"### {model_label(name, results['models'][name])}", ""]
         for r in results["runs"]:
             m = r["models"][name]

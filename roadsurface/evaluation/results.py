@@ -65,6 +65,7 @@ from .. import __version__
 from .._io import read_json, read_npz, sha256_file, write_json, write_npz
 from ..data.surfaces import SURFACE_NAMES
 from ..models.calibration import Calibration
+from .intervals import bootstrap_runs, mu_metrics
 from .metrics import (
     DRASTICALLY_DIFFERENT_MANEUVERS,
     accuracy_excluding,
@@ -138,6 +139,10 @@ class ModelEvaluation:
         ``proba`` after ``calibration``.
     calibration : Calibration, optional
         The model folder's calibration (``calibration.json``).
+    mu_true, mu_pred : array of float, shape (n,), optional
+        True and predicted friction coefficient of every query (models with ``predict_mu``).
+    mu_low, mu_high : array of float, shape (n,), optional
+        Conformal interval around ``mu_pred`` (:mod:`roadsurface.models.conformal`).
     """
 
     name: str
@@ -156,6 +161,10 @@ class ModelEvaluation:
     model_dir: str | None = None
     proba_calibrated: npt.NDArray[np.float64] | None = None
     calibration: Calibration | None = None
+    mu_true: npt.NDArray[np.float64] | None = None
+    mu_pred: npt.NDArray[np.float64] | None = None
+    mu_low: npt.NDArray[np.float64] | None = None
+    mu_high: npt.NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         self.y_true = np.asarray(self.y_true, dtype=np.int64)
@@ -172,6 +181,21 @@ class ModelEvaluation:
                 raise ValueError(f"model {self.name}: {nm} has shape {np.asarray(a).shape}, expected ({n}, 3)")
         if self.proba_calibrated is not None and self.proba is None:
             raise ValueError(f"model {self.name}: proba_calibrated given without proba")
+        for nm in ("mu_true", "mu_pred", "mu_low", "mu_high"):
+            a = getattr(self, nm)
+            if a is not None:
+                setattr(self, nm, np.asarray(a, dtype=np.float64).reshape(-1))
+                if getattr(self, nm).shape != (n,):
+                    raise ValueError(f"model {self.name}: {nm} has {getattr(self, nm).size} values, expected {n}")
+
+
+BASELINE_SUFFIX = " (baseline)"
+"""Name suffix of a baseline model in ``results.json`` (speed-only, majority): in the tables, not the per-run figures."""
+
+
+def is_baseline(name: str) -> bool:
+    """Whether model ``name`` of a results document is a baseline (:data:`BASELINE_SUFFIX`)."""
+    return name.endswith(BASELINE_SUFFIX)
 
 
 def _num(x: float | None) -> float | None:
@@ -311,6 +335,10 @@ def build_results(
             "thesis_same_runs": _thesis_same_runs(ref, runs, thesis_runs, tkey),
             **classification_scores(ev.y_true, ev.y_pred),
         }
+        summary[ev.name]["accuracy_interval"] = bootstrap_runs(
+            "accuracy", ev.y_true, ev.y_pred, ev.run_ids).to_dict() if q else None
+        if ev.mu_pred is not None and ev.mu_true is not None:
+            summary[ev.name]["mu"] = mu_metrics(ev.mu_true, ev.mu_pred, ev.mu_low, ev.mu_high)
         if ev.proba is not None:
             summary[ev.name]["probability"] = probability_summary(
                 ev.y_true, ev.proba, ev.proba_calibrated, ev.calibration)

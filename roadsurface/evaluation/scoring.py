@@ -35,6 +35,7 @@ from rich.progress import (
 from ..data.runs import Run
 from ..data.windows import WindowSet
 from ..models.calibration import Calibration, surface_proba
+from ..models.conformal import ConformalMu
 from .metrics import NO_ESTIMATE
 from .reference import load_reference
 from .results import (
@@ -155,6 +156,7 @@ def evaluate_model(
     extra: Mapping[str, Any] | None = None,
     model_dir: str | None = None,
     calibration: Calibration | None = None,
+    conformal: ConformalMu | None = None,
 ) -> ModelEvaluation:
     """Score ``model`` on every window of ``windows`` and time it (see module docstring).
 
@@ -162,20 +164,37 @@ def evaluate_model(
     caller: scoring reads no files) is applied to the model's probabilities;
     both the raw and the calibrated ones are kept (``results.json``'s
     ``probability`` section). The predicted labels are the model's own
-    (temperature scaling never changes the top surface).
+    (temperature scaling never changes the top surface). A model with
+    ``predict_mu`` (fitted with mu) is scored on mu too, with ``conformal``'s
+    intervals when given.
     """
     X = windows.X
     y_pred, batch_s, query_s, mismatches = time_model(model, X, latency_sample, progress, name)
     extra = {**dict(extra or {}), "single_vs_batched_mismatches": mismatches}
     proba = surface_proba(model, X)
     calibrated = calibration.transform(proba) if calibration is not None and proba is not None else None
+    mu_pred = predict_mu(model, X)
+    mu_low = mu_high = None
+    if mu_pred is not None and conformal is not None:
+        mu_low, mu_high = conformal.interval(mu_pred)
     return ModelEvaluation(
         name=name, kind=kind, y_true=windows.surface, y_pred=y_pred, run_ids=windows.run_ids,
         query_seconds=query_s, batch_predict_seconds=batch_s, train_seconds=train_seconds,
         storage_bytes=storage_bytes, proba=proba, times=windows.times,
         hyperparameters=dict(hyperparameters or {}), extra=extra, model_dir=model_dir,
         proba_calibrated=calibrated, calibration=calibration if calibrated is not None else None,
+        mu_true=windows.mu if mu_pred is not None else None, mu_pred=mu_pred, mu_low=mu_low, mu_high=mu_high,
     )
+
+
+def predict_mu(model: Any, X: np.ndarray) -> np.ndarray | None:
+    """``model.predict_mu(X)``, or None for a model that predicts no mu (or was fitted without it)."""
+    if not hasattr(model, "predict_mu"):
+        return None
+    try:
+        return np.asarray(model.predict_mu(X), dtype=np.float64).reshape(-1)
+    except (ValueError, AttributeError, RuntimeError):
+        return None
 
 
 def peak_acceleration_g(run: Run) -> float | None:

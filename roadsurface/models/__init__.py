@@ -25,6 +25,12 @@ _LAZY = {
     "tune_nadaraya_watson_regressor": "tuning_nw",
     "LSTMClassifier": "neural.estimators",
     "LSTMRegressor": "neural.estimators",
+    "LogisticWindowClassifier": "zoo.tabular",
+    "LightGBMClassifier": "zoo.tabular",
+    "CNN1DClassifier": "zoo.cnn",
+    "EnsembleClassifier": "zoo.ensemble",
+    "MajorityClassifier": "zoo.baselines",
+    "SpeedOnlyClassifier": "zoo.baselines",
 }
 
 __all__ = ["ModelFileError", "load_model", "save_model", *_LAZY]

@@ -53,6 +53,13 @@ KIND_MODULES: dict[str, str] = {
     "nadaraya_watson_classifier": "neighbors.nadaraya_watson",
     "lstm_classifier": "neural.estimators",
     "lstm_regressor": "neural.estimators",
+    "slip_slope_classifier": "slip_slope",
+    "logistic_window_classifier": "zoo.tabular",
+    "lightgbm_classifier": "zoo.tabular",
+    "cnn1d_classifier": "zoo.cnn",
+    "ensemble_classifier": "zoo.ensemble",
+    "majority_classifier": "zoo.baselines",
+    "speed_only_classifier": "zoo.baselines",
 }
 """Module of :mod:`roadsurface.models` that registers each saved model kind (imported on first load)."""
 
@@ -352,3 +359,21 @@ def load_npz(path: Path, sha256: str | None = None) -> dict[str, np.ndarray]:
         return read_npz(path, sha256=sha256)
     except (FileNotFoundError, ValueError) as exc:
         raise ModelFileError(str(exc)) from None
+
+
+def labels_to_json(classes: np.ndarray) -> list[Any]:
+    """Class labels as JSON values (int, float, str or bool)."""
+    out = []
+    for c in classes:
+        v = c.item() if isinstance(c, np.generic) else c
+        if not isinstance(v, (int, float, str, bool)):
+            raise ValueError(f"class label {v!r} cannot be saved: labels must be numbers, strings or booleans")
+        out.append(v)
+    return out
+
+
+def labels_from_json(values: list[Any]) -> np.ndarray:
+    """Inverse of :func:`labels_to_json`: int64 for integer labels (as every saved surface model)."""
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int64)
+    return np.array(values)

@@ -59,13 +59,11 @@ Design
 
 from __future__ import annotations
 
-import argparse
 import csv
 import functools
 import io
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +76,7 @@ from ..data.catalog import (
     format_patches,
 )
 from ..data.channels import KMH_TO_M_S
+from ._shipped import generator_main, shipped_catalog_path
 from .maneuvers import PATH_STEP_M, ManeuverPlan, plan_maneuver
 from .vehicle import G
 
@@ -410,28 +409,12 @@ def transitions_catalog() -> Catalog:
 
 def shipped_path() -> Path:
     """Where the package keeps the generated CSV."""
-    return Path(str(resources.files("roadsurface.data").joinpath(f"reference/{TRANSITIONS_FILE}")))
+    return shipped_catalog_path(TRANSITIONS_FILE)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Write (``--force``) or check (``--check``) the shipped CSV."""
-    from .._io import check_output_file, write_text
-
-    ap = argparse.ArgumentParser(description="Generate roadsurface/data/reference/transitions_catalog.csv.")
-    ap.add_argument("--out", type=Path, default=None, help="Where to write (default: the package's file).")
-    ap.add_argument("--force", action="store_true", help="Overwrite an existing file.")
-    ap.add_argument("--check", action="store_true", help="Only check that the file equals the generator's output.")
-    args = ap.parse_args(argv)
-    out = args.out or shipped_path()
-    text = transitions_csv()
-    if args.check:
-        same = out.exists() and out.read_text(encoding="utf-8") == text
-        print(f"{out}: {'up to date' if same else 'differs from the generator'}")
-        return 0 if same else 1
-    check_output_file(out, args.force)
-    write_text(out, text, force=args.force)
-    print(f"wrote {out} ({len(text.splitlines()) - 1} runs)")
-    return 0
+    return generator_main(TRANSITIONS_FILE, transitions_csv, argv)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,9 @@ from ..evaluation.results import (
 )
 from ..evaluation.scoring import evaluate_model, ordered_run_infos
 from ..models.calibration import load_calibration
+from ..models.conformal import load_conformal_mu
 from .fitting import load_saved, model_storage_bytes
+from .zoo import fit_baselines
 
 
 def check_run_periods(runs: Sequence[Run], doc: Mapping[str, Any], where: str | Path) -> None:
@@ -100,6 +102,27 @@ def choose_evaluation_runs(
     return chosen
 
 
+def baseline_evaluations(
+    all_runs: Sequence[Run], record: Mapping[str, Any], norm: Any, window: int, windows: Any
+) -> list[Any]:
+    """The speed-only and majority baselines, fitted on the model's own training runs, scored on ``windows``.
+
+    Empty when the run folder does not hold the runs of the model's training
+    record (``train_run_ids``): the baselines must see what the model saw.
+    """
+    by_id = {r.run_id: r for r in all_runs}
+    train_ids = [str(i) for i in record.get("train_run_ids", ())]
+    if not train_ids or any(i not in by_id for i in train_ids):
+        return []
+    val_ids = [str(i) for i in record.get("val_run_ids", ()) if str(i) in by_id]
+    train = make_windows([by_id[i] for i in train_ids], norm, window)
+    val = make_windows([by_id[i] for i in val_ids], norm, window)
+    return [evaluate_model(fm.model, fm.name, windows, kind=fm.name.split()[0], train_seconds=fm.train_seconds,
+                           storage_bytes=None, latency_sample=1, progress=False,
+                           hyperparameters=fm.hyperparameters, calibration=fm.calibration)
+            for fm in fit_baselines(train, val, norm)]
+
+
 def evaluate(
     model_dir: str | Path,
     runs_dir: str | Path,
@@ -151,8 +174,14 @@ def evaluate(
         latency_sample=latency_sample, progress=progress,
         hyperparameters=record.get("hyperparameters") or dict(doc.get("config") or {}),
         extra=record.get("extra") or {}, model_dir=str(model_dir), calibration=calibration,
+        conformal=load_conformal_mu(model_dir),
     )
     con.print(f"{mname}: accuracy {np.mean(ev.y_pred == ev.y_true):.4f} on {len(windows)} queries")
+    baselines = baseline_evaluations(all_runs, record, norm, window, windows)
+    for b in baselines:
+        con.print(f"{b.name}: accuracy {np.mean(b.y_pred == b.y_true):.4f}", highlight=False)
+    if not baselines:
+        con.print("no baselines: the model's training runs are not in this run folder", highlight=False)
     config = {
         "command": command,
         "model_dir": str(model_dir),
@@ -168,10 +197,10 @@ def evaluate(
         "training_coverage": record.get("training_coverage"),
         "calibrated": calibration is not None,
     }
-    res = build_results([ev], ordered_run_infos(chosen), machine_info(), config,
+    res = build_results([ev, *baselines], ordered_run_infos(chosen), machine_info(), config,
                         timings={"total": time.perf_counter() - t_start})
     with atomic_dir(dest, force=force, marker=RESULTS_FILE, inputs=(runs_dir, model_dir)) as stage:
-        save_predictions(stage / PREDICTIONS_FILE, [ev], force=True)
+        save_predictions(stage / PREDICTIONS_FILE, [ev, *baselines], force=True)
         record_files(res, stage, [PREDICTIONS_FILE])
         write_results(stage / RESULTS_FILE, res, force=True)
         write_report(stage, res, {r.run_id: r for r in chosen} if measurement_plots else None, force=True,

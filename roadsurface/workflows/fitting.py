@@ -36,6 +36,7 @@ from ..models.calibration import (
     save_calibration,
     surface_proba,
 )
+from ..models.conformal import ConformalMu
 from ..models.persistence import folder_size, save_model
 
 DEFAULT_NORMALISATION = "zscore"
@@ -84,7 +85,9 @@ class FittedModel:
     """A fitted model, its wall-clock fit time and what to record about it.
 
     ``calibration`` is set by :func:`calibrate_fitted` (None: not calibrated,
-    ``calibration_record`` says why) and saved as ``calibration.json``.
+    ``calibration_record`` says why) and saved as ``calibration.json``;
+    ``conformal`` (mu prediction intervals, :mod:`roadsurface.models.conformal`)
+    as ``conformal.npz``.
     """
 
     name: str
@@ -94,6 +97,7 @@ class FittedModel:
     extra: dict[str, Any] = field(default_factory=dict)
     calibration: Calibration | None = None
     calibration_record: dict[str, Any] = field(default_factory=dict)
+    conformal: ConformalMu | None = None
 
 
 def calibration_scores(proba: Any, y: Any, calibration: Calibration | None) -> dict[str, Any]:
@@ -364,6 +368,8 @@ def save_fitted(
             normaliser.save(tmp / NORMALISER_FILE)
         if fitted.calibration is not None:
             save_calibration(tmp, fitted.calibration)
+        if fitted.conformal is not None:
+            fitted.conformal.save(tmp)
         cal_rec = fitted.calibration_record or {"file": None, "reason": "not calibrated"}
         write_json(tmp / TRAINING_RECORD, to_jsonable({
             "name": fitted.name,

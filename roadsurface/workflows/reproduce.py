@@ -53,7 +53,7 @@ from rich.console import Console
 from .._io import atomic_dir, check_output_dir
 from ..data.catalog import Catalog
 from ..data.runs import Run
-from ..data.windows import NORMALISE_METHODS, Normaliser, protocol_datasets
+from ..data.windows import NORMALISE_METHODS, Normaliser, make_windows, protocol_datasets
 from ..evaluation.machine import machine_info, usable_cores
 from ..evaluation.probability import expected_calibration_error
 from ..evaluation.reference import THESIS_MODELS
@@ -94,6 +94,7 @@ from .fitting import (
     save_fitted,
     tune_nw,
 )
+from .zoo import fit_baselines
 
 MODELS_DIR = "models"
 
@@ -219,13 +220,15 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
 
     with timer.stage("windows", f"(normalisation {opts.normalisation}, window {opts.window})"):
         runs = list(sim.runs)
-        data = protocol_datasets(runs, opts.normalisation, opts.window, opts.val_fraction, opts.seed)  # type: ignore[arg-type]
+        # the test runs' windows are built only in the evaluate stage, after every model is fitted
+        test_runs = [r for r in runs if r.meta.split == "test"]
+        data = protocol_datasets([r for r in runs if r.meta.split != "test"], opts.normalisation, opts.window,  # type: ignore[arg-type]
+                                 opts.val_fraction, opts.seed)
         by_id = {r.run_id: r for r in runs}
-        test_runs = [by_id[i] for i in data.test_ids]
         train_runs = [by_id[i] for i in data.train_ids]
         con.print(
             f"train {len(data.train_ids)} runs / {len(data.train)} windows, "
-            f"validation {len(data.val_ids)} / {len(data.val)}, test {len(data.test_ids)} / {len(data.test)}"
+            f"validation {len(data.val_ids)} / {len(data.val)}, test {len(test_runs)} runs"
         )
 
     period = common_sample_period([by_id[i] for i in (*data.train_ids, *data.val_ids)], "training")
@@ -257,23 +260,32 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
     with timer.stage("calibrate", f"(temperature scaling on the {len(data.val)} validation windows)"):
         for fm in fitted:
             report_calibration(calibrate_fitted(fm, data.train, data.val, "reproduce: validation runs"), fm, con)
+        baselines = fit_baselines(data.train, data.val, data.normaliser)
 
     evaluations: list[ModelEvaluation] = []
     # everything below is written into a staging folder that replaces ``out`` only when complete
     with atomic_dir(out, force=opts.force, marker=RESULTS_FILE) as stage:
-        with timer.stage("evaluate", f"({len(data.test)} test queries, one at a time and batched)"):
+        test = make_windows(test_runs, data.normaliser, opts.window)
+        with timer.stage("evaluate", f"({len(test)} test queries, one at a time and batched)"):
             for fm in fitted:
                 folder = stage / MODELS_DIR / fm.name
                 storage = save_fitted(fm, folder, data.normaliser, record, opts.force)
                 kind = str(read_model_doc(folder)["kind"])
                 evaluations.append(evaluate_model(
-                    fm.model, fm.name, data.test, kind=kind, train_seconds=fm.train_seconds,
+                    fm.model, fm.name, test, kind=kind, train_seconds=fm.train_seconds,
                     storage_bytes=storage, latency_sample=opts.latency_sample, progress=opts.progress,
                     hyperparameters=fm.hyperparameters, extra=fm.extra, model_dir=str(out / MODELS_DIR / fm.name),
                     calibration=fm.calibration,
                 ))
                 s = evaluations[-1]
                 con.print(f"{fm.name}: accuracy {np.mean(s.y_pred == s.y_true):.4f}{_ece_text(s)}", highlight=False)
+            for fm in baselines:  # beside the models, so that a confound in the catalog shows
+                evaluations.append(evaluate_model(
+                    fm.model, fm.name, test, kind=fm.name.split()[0], train_seconds=fm.train_seconds,
+                    storage_bytes=None, latency_sample=1, progress=False, hyperparameters=fm.hyperparameters,
+                    calibration=fm.calibration))
+                s = evaluations[-1]
+                con.print(f"{fm.name}: accuracy {np.mean(s.y_pred == s.y_true):.4f}", highlight=False)
 
         with timer.stage("online", f"(the online estimator on the {len(test_runs)} test runs)"):
             online = _online_evaluations(fitted, data.normaliser, opts.window, period, test_runs,
@@ -306,10 +318,15 @@ def reproduce(opts: ReproduceOptions, console: Console | None = None) -> dict[st
                 "val_fraction": opts.val_fraction,
                 "n_train_runs": len(data.train_ids),
                 "n_val_runs": len(data.val_ids),
-                "n_test_runs": len(data.test_ids),
+                "n_test_runs": len(test_runs),
                 "n_train_windows": len(data.train),
                 "n_val_windows": len(data.val),
-                "n_test_windows": len(data.test),
+                "n_test_windows": len(test),
+                "protocol": {
+                    "selection": "validation runs only (early stopping, Nadaraya-Watson tuning, calibration)",
+                    "test_windows_built_before_evaluation": 0,
+                    "test_windows_first_built": "evaluate stage, after every model was fitted and calibrated",
+                },
                 "latency_sample": opts.latency_sample,
                 "training_coverage": record["training_coverage"],
                 "thesis_models": list(THESIS_MODELS),

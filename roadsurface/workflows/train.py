@@ -18,9 +18,6 @@ from .._io import check_output_dir, read_json
 from ..data.run_folders import read_runs
 from ..data.windows import NORMALISE_METHODS, protocol_datasets
 from ..evaluation.machine import machine_info
-from ..evaluation.results import (
-    to_jsonable,
-)
 from ..evaluation.scoring import training_coverage
 from ..models.persistence import MODEL_FILE
 from .fitting import (
@@ -28,15 +25,12 @@ from .fitting import (
     THESIS_BANDWIDTH,
     THESIS_NEIGHBORS,
     TRAINING_RECORD,
-    best_of_tuning,
     calibrate_fitted,
     common_sample_period,
-    fit_lstm,
-    fit_nw,
     report_calibration,
     save_fitted,
-    tune_nw,
 )
+from .zoo import FitOptions, family, fit_family, resolve_features
 
 LSTM_PARAM_KEYS: tuple[str, ...] = ("hidden_sizes", "dropout", "l1", "cell_activation", "batch_size", "epochs")
 """LSTM hyper-parameters ``train`` takes from flags or a ``--params`` file (``tune``'s best_params.json)."""
@@ -86,11 +80,18 @@ def train(
     hidden_sizes: Sequence[int] | None = None,
     lstm_params: Mapping[str, Any] | None = None,
     backend: str = "auto",
+    features: str | None = None,
     force: bool = False,
     progress: bool = True,
     console: Console | None = None,
 ) -> dict[str, Any]:
-    """Train ``model`` (``"lstm"`` or ``"nw"``) on the non-test runs of ``runs_dir``; save to ``out``.
+    """Train ``model`` (a family of :data:`.zoo.FAMILIES`: ``"lstm"``, ``"nw"``, ``"lightgbm"``, ...) on the non-test runs of ``runs_dir``; save to ``out``.
+
+    ``features``: the feature set (``"raw"``, ``"derived"``, ``"both"``;
+    None: the family's default); a set the model does not take is refused
+    naming both, before any run is read. Models that predict mu get a
+    conformal mu interval calibrated on the validation windows
+    (``conformal.npz``).
 
     ``backend`` is Nadaraya-Watson's neighbour search (one of
     ``roadsurface.models.neighbors.BACKEND_NAMES``); ``lstm_params`` more
@@ -108,20 +109,20 @@ def train(
     the training record written beside the model.
     """
     con = console or Console(stderr=True)
-    if model not in ("lstm", "nw"):
-        raise ValueError(f"model must be 'lstm' or 'nw', got {model!r}")
+    family(model)  # a ValueError listing the models
+    resolve_features("nw_tuned" if (model == "nw" and tune) else model, features)  # before any run is read
     if normalisation not in NORMALISE_METHODS:
         raise ValueError(f"normalisation must be one of {', '.join(NORMALISE_METHODS)}, got {normalisation!r}")
     params = dict(lstm_params or {})
     unknown = sorted(set(params) - set(LSTM_PARAM_KEYS))
     if unknown:
         raise ValueError(f"unknown LSTM parameters {unknown}; expected some of {list(LSTM_PARAM_KEYS)}")
+    if params and model != "lstm":
+        raise ValueError(f"LSTM parameters {sorted(params)} given for a {model} model")
     if model == "nw":
         from ..models.neighbors import check_backend_name
 
         check_backend_name(backend)  # before any run is read
-        if params:
-            raise ValueError(f"LSTM parameters {sorted(params)} given for a Nadaraya-Watson model")
     dest = Path(out)
     check_output_dir(dest, force, MODEL_FILE, inputs=(runs_dir,))
     runs = [r for r in read_runs(runs_dir) if r.meta.split != "test"]
@@ -144,22 +145,17 @@ def train(
         "training_coverage": training_coverage([by_id[i] for i in data.train_ids]),
         "machine": machine_info(),
     }
-    if model == "lstm":
-        if epochs is not None:
-            params["epochs"] = epochs
-        if hidden_sizes is not None:
-            params["hidden_sizes"] = hidden_sizes
-        fm = fit_lstm(data.train, data.val, data.normaliser, preset, seed, params.pop("epochs", None),
-                      params.pop("hidden_sizes", None), progress, params=params)
-    else:
-        extra: dict[str, Any] = {}
-        if tune:
-            tuning = tune_nw(data.train, data.val)
-            bandwidth, n_neighbors = best_of_tuning(tuning)
-            extra = {"tuning": to_jsonable(tuning), "tuning_seconds": tuning["tuning_seconds"]}
-            con.print(f"best on validation: sigma={bandwidth:g}, K={n_neighbors}")
-        fm = fit_nw(data.train, data.normaliser, bandwidth, n_neighbors,
-                    "nadaraya_watson_tuned" if tune else "nadaraya_watson", extra, backend)
+    if epochs is not None:
+        params["epochs"] = epochs
+    if hidden_sizes is not None:
+        params["hidden_sizes"] = hidden_sizes
+    family_name = "nw_tuned" if (model == "nw" and tune) else model
+    options = FitOptions(seed=seed, features=features, progress=progress, preset=preset,
+                         lstm_params=params, bandwidth=bandwidth, n_neighbors=n_neighbors, backend=backend)
+    fm = fit_family(family_name, data.train, data.val, data.normaliser, options)
+    if family_name == "nw_tuned":
+        bw, k = fm.hyperparameters["bandwidth"], fm.hyperparameters["n_neighbors"]
+        con.print(f"best on validation: sigma={bw:g}, K={k}")
     report_calibration(calibrate_fitted(fm, data.train, data.val, "train: validation runs"), fm, con)
     storage = save_fitted(fm, dest, data.normaliser, record, force=force, inputs=(runs_dir,))
     rec = dict(read_json(dest / TRAINING_RECORD))

@@ -110,6 +110,6 @@ def test_train_and_evaluate_lstm(tmp_path, run_dir):
 
 def test_bad_options_exit_2(tmp_path, run_dir):
     r = invoke("train", "--model", "svm", "--runs", str(run_dir), "--out", str(tmp_path / "m"))
-    assert r.exit_code == 2 and "'lstm' or 'nw'" in r.output
+    assert r.exit_code == 2 and "unknown model 'svm'" in r.output and "lightgbm" in r.output
     r = invoke("train", "--model", "nw", "--runs", str(tmp_path / "nope"), "--out", str(tmp_path / "m"))
     assert r.exit_code == 2 and "nope" in r.output

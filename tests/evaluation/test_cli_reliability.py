@@ -74,7 +74,7 @@ def test_train_force_never_deletes_a_folder_it_did_not_write(tmp_path, run_dir):
 
 def test_train_force_replaces_an_earlier_model_only_once_the_new_one_is_complete(tmp_path, run_dir, nw_model,
                                                                                   monkeypatch):
-    from roadsurface.workflows import train as pipeline
+    from roadsurface.workflows import zoo as pipeline
 
     before = tree(nw_model)
 
@@ -349,7 +349,7 @@ def test_paths_with_brackets_work(tmp_path, run_dir):
 
 
 def test_unexpected_errors_are_one_line_and_debug_shows_the_traceback(tmp_path, run_dir, monkeypatch):
-    from roadsurface.workflows import train as pipeline
+    from roadsurface.workflows import zoo as pipeline
 
     def bug(*args, **kwargs):  # type: ignore[no-untyped-def]
         raise ZeroDivisionError("division by zero in a kernel")

@@ -95,7 +95,9 @@ def test_reproduce_end_to_end_with_a_stand_in_simulator(tmp_path, monkeypatch, c
                                hidden_sizes=(8,), progress=False)
     doc = rp.reproduce(opts)
     assert read_results(out / "results.json") == doc
-    assert set(doc["summary"]) == set(rp.MODEL_NAMES)
+    # the baselines are scored beside the models, so that a confound in the catalog shows
+    assert set(doc["summary"]) == {*rp.MODEL_NAMES, "majority (baseline)", "speed_only (baseline)"}
+    assert doc["config"]["protocol"]["test_windows_built_before_evaluation"] == 0
     for name in rp.MODEL_NAMES:
         assert (out / "models" / name / "model.json").exists()
         s = doc["summary"][name]

@@ -19,9 +19,9 @@ import numpy.typing as npt
 import torch
 from sklearn.base import ClassifierMixin, RegressorMixin
 
-from ..persistence import register_model
+from ..persistence import labels_from_json, labels_to_json, register_model
 from .base import LSTMBase
-from .inputs import class_labels, labels_from_json, labels_to_json
+from .inputs import class_labels
 
 __all__ = ["LSTMClassifier", "LSTMRegressor"]
 

@@ -16,7 +16,7 @@ from sklearn.utils import check_array
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import column_or_1d
 
-__all__ = ["as_windows", "class_labels", "labels_from_json", "labels_to_json", "require_y"]
+__all__ = ["as_windows", "class_labels", "require_y"]
 
 
 def as_windows(X: Any, what: str = "X") -> np.ndarray:
@@ -70,21 +70,3 @@ def class_labels(y: Any, n: int) -> np.ndarray:
     if arr.dtype.kind == "f":
         arr = arr.astype(np.int64)  # integral (check_classification_targets refused others)
     return arr
-
-
-def labels_to_json(classes: np.ndarray) -> list[Any]:
-    """Class labels as JSON values (int, float, str or bool)."""
-    out = []
-    for c in classes:
-        v = c.item() if isinstance(c, np.generic) else c
-        if not isinstance(v, (int, float, str, bool)):
-            raise ValueError(f"class label {v!r} cannot be saved: labels must be numbers, strings or booleans")
-        out.append(v)
-    return out
-
-
-def labels_from_json(values: list[Any]) -> np.ndarray:
-    """Inverse of :func:`labels_to_json`: int64 for integer labels (as every saved surface model)."""
-    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
-        return np.array(values, dtype=np.int64)
-    return np.array(values)
