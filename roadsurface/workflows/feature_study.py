@@ -12,8 +12,10 @@ correlation, eq. 6.1) and what derived features would add. The study:
   validation accuracy lost when the channel is shuffled across windows
   (the model fitted on the training runs);
 * **channel subset** - greedy backward elimination with one model refitted on
-  each subset (the dropped channels held at their training mean), scored on
-  the validation runs: the smallest subset that keeps the accuracy within 1 %.
+  each subset (the dropped channels held at their training mean; the model's
+  small ``quick`` settings, e.g. 40 trees, as there is one refit per subset),
+  scored on the validation runs: the smallest subset that keeps the accuracy
+  within 1 %.
 
 No test run is read.
 """
@@ -100,6 +102,7 @@ def feature_study(
     sub = rng.choice(len(means), min(len(means), MAX_MI_WINDOWS), replace=False)
     mi = mutual_information(means[sub], data.train.surface[sub], names, seed)
     options = FitOptions(seed=seed, progress=False, quick=quick)
+    subset_options = FitOptions(seed=seed, progress=False, quick=True)  # one refit per subset: the small settings
     permutation = {}
     for name in models:
         con.print(f"fit {name}, permutation importance on {len(data.val)} validation windows", highlight=False)
@@ -117,7 +120,7 @@ def feature_study(
 
             def fit_score(keep: tuple[int, ...]) -> float:
                 fm = fit_family(subset_model, _masked(data.train, keep), _masked(data.val, keep),
-                                data.normaliser, options)
+                                data.normaliser, subset_options)
                 bar.advance(task)
                 return float(np.mean(np.asarray(fm.model.predict(_masked(data.val, keep).X)) == data.val.surface))
 
