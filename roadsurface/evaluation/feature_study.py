@@ -597,7 +597,7 @@ def plot_feature_study(result: FeatureStudy, path: str | os.PathLike[str]) -> Pa
         ax.set_xlabel("permutation importance (accuracy drop, pp)")
         ax.grid(axis="x", alpha=0.3)
         fig.suptitle("Feature study: which channels matter")
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.8 / fig.get_figheight(), top=1 - 0.6 / fig.get_figheight(),
+        fig.subplots_adjust(left=0.11, right=0.98, bottom=0.8 / fig.get_figheight(), top=1 - 0.6 / fig.get_figheight(),
                             wspace=0.45)  # fixed margins: one draw, not tight_layout's two
         fig.savefig(path, format="png", dpi=100)
     finally:

@@ -89,6 +89,24 @@ def predictor(model: Any) -> Callable[[np.ndarray], Any]:
     return model.predict  # type: ignore[no-any-return]
 
 
+PREDICT_CHUNK = 8192
+"""Windows per ``predict`` call when scoring a large set: memory stays bounded (a neighbour search's
+distance block, a network's activations) whatever the number of test windows."""
+
+
+def in_chunks(fn: Callable[[np.ndarray], Any], X: np.ndarray, size: int = PREDICT_CHUNK) -> np.ndarray:
+    """``fn(X)`` computed on consecutive chunks of at most ``size`` windows, concatenated.
+
+    Example
+    -------
+    >>> in_chunks(lambda x: x.sum(axis=1), np.ones((5, 2)), size=2).tolist()
+    [2.0, 2.0, 2.0, 2.0, 2.0]
+    """
+    if len(X) <= size:
+        return np.asarray(fn(X))
+    return np.concatenate([np.asarray(fn(X[i:i + size])) for i in range(0, len(X), size)])
+
+
 def time_model(
     model: Any, X: np.ndarray, latency_sample: int | None = None, progress: bool = True, label: str = "model"
 ) -> tuple[np.ndarray, float, np.ndarray, int]:
@@ -118,7 +136,7 @@ def time_model(
     predict(X[: min(len(X), 256)])
     gc.collect()
     t0 = time.perf_counter()
-    y_pred = np.asarray(predict(X)).astype(np.int64)
+    y_pred = in_chunks(predict, X).astype(np.int64)
     batch_seconds = time.perf_counter() - t0
     idx = latency_indices(len(X), latency_sample)
     query_seconds = np.full(len(X), np.nan)
@@ -171,7 +189,7 @@ def evaluate_model(
     X = windows.X
     y_pred, batch_s, query_s, mismatches = time_model(model, X, latency_sample, progress, name)
     extra = {**dict(extra or {}), "single_vs_batched_mismatches": mismatches}
-    proba = surface_proba(model, X)
+    proba = None if surface_proba(model, X[:1]) is None else in_chunks(partial(surface_proba, model), X)
     calibrated = calibration.transform(proba) if calibration is not None and proba is not None else None
     mu_pred = predict_mu(model, X)
     mu_low = mu_high = None
@@ -192,7 +210,7 @@ def predict_mu(model: Any, X: np.ndarray) -> np.ndarray | None:
     if not hasattr(model, "predict_mu"):
         return None
     try:
-        return np.asarray(model.predict_mu(X), dtype=np.float64).reshape(-1)
+        return in_chunks(model.predict_mu, X).astype(np.float64).reshape(-1)
     except (ValueError, AttributeError, RuntimeError):
         return None
 

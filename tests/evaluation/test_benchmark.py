@@ -114,3 +114,17 @@ def test_study_features_writes_its_table_and_figure(tmp_path, run_dir) -> None: 
     assert len(doc["subset_search"]["path"]) == 3
     assert (out / "feature_study.png").read_bytes()[:4] == b"\x89PNG"
     assert "strongest eq. 6.1 correlation" in res.output
+
+
+def test_large_window_sets_are_predicted_in_bounded_chunks() -> None:
+    from roadsurface.evaluation.scoring import in_chunks
+
+    sizes: list[int] = []
+
+    def model(x: np.ndarray) -> np.ndarray:
+        sizes.append(len(x))
+        return x[:, 0] * 2
+
+    X = np.arange(25, dtype=float).reshape(25, 1)
+    np.testing.assert_array_equal(in_chunks(model, X, size=10), X[:, 0] * 2)
+    assert sizes == [10, 10, 5]  # memory is bounded by the chunk, whatever the number of windows
