@@ -176,21 +176,10 @@ def _variants(opts: BenchmarkOptions) -> list[tuple[str, str, str]]:
     return out
 
 
-def _ensemble_of(members: Sequence[FittedModel], train: WindowSet) -> FittedModel:
-    from ..models.zoo import EnsembleClassifier
-
-    model = EnsembleClassifier(members=[m.model for m in members])
-    t0 = time.perf_counter()
-    model.fit(train.X, train.surface, mu=train.mu)
-    seconds = time.perf_counter() - t0 + sum(m.train_seconds for m in members)
-    return FittedModel("ensemble", model, seconds, {"members": [m.name for m in members], "features": "both"},
-                       {"member_train_seconds": {m.name: m.train_seconds for m in members}})
-
-
 def _fit_all(
     opts: BenchmarkOptions, folders: Mapping[str, Path], stage: Path, con: Console, record: dict[str, Any]
 ) -> tuple[list[_Fitted], dict[str, float]]:
-    from .zoo import ENSEMBLE_MEMBERS, conformal_for
+    from .zoo import ENSEMBLE_MEMBERS, conformal_for, ensemble_of
 
     fitted: list[_Fitted] = []
     periods: dict[str, float] = {}
@@ -217,7 +206,8 @@ def _fit_all(
                                and f.family in ENSEMBLE_MEMBERS and f.label == f.family]
                     if len(members) != len(ENSEMBLE_MEMBERS):
                         raise ValueError(f"the ensemble needs its members {list(ENSEMBLE_MEMBERS)} in --models")
-                    fm = _ensemble_of(members, data.train)
+                    fm = ensemble_of(members, data.train)
+                    fm.hyperparameters["features"] = "both"
                     fm.conformal = conformal_for(fm.model, data.val)
                 else:
                     fm = fit_family(fam_name, data.train, data.val, data.normaliser,

@@ -137,17 +137,22 @@ def _estimator(name: str, module: str, cls_name: str, quick_params: Mapping[str,
     return build
 
 
-def _ensemble(train: WindowSet, val: WindowSet, norm: Normaliser, opt: FitOptions, features: str) -> FittedModel:
+def ensemble_of(members: Sequence[FittedModel], train: WindowSet) -> FittedModel:
+    """The soft-vote ensemble of fitted ``members`` (kept as they are); its fit time includes theirs."""
     from ..models.zoo import EnsembleClassifier
 
-    members = [fit_family(name, train, val, norm, FitOptions(**{**opt.__dict__, "features": None}))
-               for name in ENSEMBLE_MEMBERS]
     model = EnsembleClassifier(members=[m.model for m in members])
     t0 = time.perf_counter()
     model.fit(train.X, train.surface, mu=train.mu)
     seconds = time.perf_counter() - t0 + sum(m.train_seconds for m in members)
-    return FittedModel("ensemble", model, seconds, {"members": list(ENSEMBLE_MEMBERS)},
+    return FittedModel("ensemble", model, seconds, {"members": [m.name for m in members]},
                        {"member_train_seconds": {m.name: m.train_seconds for m in members}})
+
+
+def _ensemble(train: WindowSet, val: WindowSet, norm: Normaliser, opt: FitOptions, features: str) -> FittedModel:
+    members = [fit_family(name, train, val, norm, FitOptions(**{**opt.__dict__, "features": None}))
+               for name in ENSEMBLE_MEMBERS]
+    return ensemble_of(members, train)
 
 
 ENSEMBLE_MEMBERS: tuple[str, ...] = ("lightgbm", "cnn")

@@ -284,13 +284,16 @@ class ZooClassifier(ClassifierMixin, BaseEstimator):
         self, F: np.ndarray, codes: np.ndarray, mu: np.ndarray | None,
         val: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None,
     ) -> None:
-        raise NotImplementedError
+        """Fit the model on features ``F`` and label codes (each subclass: its learner)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement _fit_core")
 
     def _proba(self, F: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """Class probabilities of features ``F`` (each subclass: its learner)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement _proba")
 
     def _mu(self, F: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """mu estimates of features ``F`` (each subclass: its mu head)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement _mu")
 
     def _transform(self, arr: np.ndarray, pipeline: FeaturePipeline | None) -> np.ndarray:
         """Features of checked input ``arr``: window statistics, or the generic columns as they are."""
