@@ -156,7 +156,8 @@ def _ensemble(train: WindowSet, val: WindowSet, norm: Normaliser, opt: FitOption
 
 
 ENSEMBLE_MEMBERS: tuple[str, ...] = ("lightgbm", "cnn")
-"""Members of the ``ensemble`` family (see docs/leaderboard.md for how they were chosen)."""
+"""Members of the ``ensemble`` family: the two best single models on the thesis catalog's validation runs
+(seed 0: LightGBM 0.998, CNN 0.974; the LSTM and Nadaraya-Watson were lower), not chosen on test runs."""
 
 _QUICK_TREES = {"n_estimators": 40}
 _QUICK_CNN = {"epochs": 3}
