@@ -4,6 +4,10 @@ Every file the project writes goes through :func:`atomic_write`: the content is
 written to a temporary file in the destination folder and renamed into place,
 so a crash half-way leaves the earlier file (or no file) intact, never a torn
 one. An existing destination is refused unless ``force=True``.
+
+Outputs that may live on an fsspec URL (run folders) use :func:`is_url`,
+:func:`url_fs`, :class:`FsPath`, :func:`write_bytes_url` (atomic there too)
+and :func:`probe_writable_url`.
 """
 
 from __future__ import annotations
@@ -12,8 +16,10 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
+import uuid
 import zipfile
 import zlib
 from collections.abc import Callable, Iterator
@@ -269,3 +275,246 @@ def read_npz(
             return {k: z[k] for k in z.files}
     except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
         raise ValueError(f"{p}: not a readable {what} ({type(exc).__name__}: {exc})") from None
+
+
+# ----------------------------------------------------------------------------- fsspec URLs
+#
+# Run folders (and any other output that says so) may live on an fsspec URL
+# (``s3://bucket/runs``, ``memory://runs``, ``file:///data/runs``): ``is_url``
+# tells a URL from a plain path, ``url_fs`` is the one place that turns a URL
+# into ``(file system, path)``, and ``FsPath`` gives the few ``pathlib.Path``
+# methods that the run folder code uses, so that code is the same for both.
+
+_URL_RE = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]+(://|::)")
+
+ATOMIC_PUT_PROTOCOLS = frozenset({"memory", "s3", "s3a", "gs", "gcs", "az", "abfs", "abfss"})
+"""File systems whose single-request write (``fs.pipe_file``, one PUT on an object store) makes the
+whole object appear at once or not at all: a file is written there in one ``pipe_file``. On every
+other file system a file is written under a temporary name in its folder and moved onto its name
+with ``fs.mv`` (on the local file system, one ``rename``)."""
+
+_NO_FOLDER_PROTOCOLS = ATOMIC_PUT_PROTOCOLS - {"memory"}
+"""Object stores: a "folder" is a key prefix, which exists once a key under it does."""
+
+
+class UrlError(OutputLocationError):
+    """An fsspec URL cannot be used: unknown protocol, or the package of its file system is missing."""
+
+
+def is_url(x: object) -> bool:
+    """Whether ``x`` is a string with an fsspec protocol (``s3://...``, ``memory://...``, ``file://...``).
+
+    Plain paths (``str`` without a protocol, :class:`~pathlib.Path`) are not
+    URLs and keep the local code; a one-letter "protocol" (``C:/``) is a drive.
+
+    >>> is_url("s3://bucket/runs"), is_url("memory://runs"), is_url("runs/test"), is_url(Path("x"))
+    (True, True, False, False)
+    """
+    return isinstance(x, str) and _URL_RE.match(x) is not None
+
+
+def url_fs(url: str) -> tuple[Any, str]:
+    """The fsspec file system of ``url`` and the path on it (``fsspec.core.url_to_fs``).
+
+    Raises :class:`UrlError`, one line naming the URL, for an unknown
+    protocol or a file system whose package is not installed (``s3://``
+    without ``s3fs``). Options of the file system (credentials, endpoint)
+    come from fsspec's configuration (``FSSPEC_S3_ENDPOINT_URL``-style
+    environment variables or ``~/.config/fsspec``) and the file system's own
+    defaults (``AWS_*`` variables for ``s3fs``).
+    """
+    import fsspec.core
+    from fsspec.registry import known_implementations
+
+    protocol = url.split("::", 1)[0].split("://", 1)[0]
+    try:
+        return fsspec.core.url_to_fs(url)
+    except ImportError:
+        known = known_implementations.get(protocol, {})
+        package = str(known.get("class", protocol)).split(".")[0]
+        raise UrlError(f"{url}: needs the {package} package (pip install {package})") from None
+    except ValueError as exc:
+        if "Protocol not known" in str(exc):
+            raise UrlError(
+                f"{url}: unknown file system protocol {protocol!r} (fsspec.available_protocols() lists the known ones)"
+            ) from None
+        raise
+
+
+def _protocols(fs: Any) -> set[str]:
+    proto = fs.protocol
+    return {proto} if isinstance(proto, str) else set(proto)
+
+
+def _error_detail(exc: BaseException) -> str:
+    return (exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)) or type(exc).__name__
+
+
+class FsPath:
+    """A file or folder on an fsspec file system, with the ``pathlib.Path`` methods the run folders use.
+
+    ``str()`` is the URL as the user wrote it (errors name it); ``path`` is the
+    path on ``fs``. A path from :meth:`glob` remembers whether it is a file,
+    so filtering a listing costs no request per file.
+    """
+
+    __slots__ = ("_kind", "fs", "path", "url")
+
+    def __init__(self, fs: Any, path: str, url: str, kind: str | None = None) -> None:
+        self.fs = fs
+        self.path = path
+        self.url = url
+        self._kind = kind
+
+    @classmethod
+    def from_url(cls, url: str) -> FsPath:
+        """The location ``url`` names (:func:`url_fs`; a trailing ``/`` is dropped).
+
+        Listings the file system cached (``s3fs`` does) are dropped for it, so
+        that the files other machines wrote meanwhile are seen.
+        """
+        fs, path = url_fs(url)
+        fs.invalidate_cache(path)
+        while url.endswith("/") and not url.endswith("://"):
+            url = url[:-1]
+        return cls(fs, path.rstrip("/") or path, url)
+
+    def __str__(self) -> str:
+        return self.url
+
+    def __repr__(self) -> str:
+        return f"FsPath({self.url!r})"
+
+    def __truediv__(self, name: str) -> FsPath:
+        sep_url = "" if self.url.endswith("/") else "/"
+        sep_path = "" if self.path.endswith("/") else "/"
+        return FsPath(self.fs, f"{self.path}{sep_path}{name}", f"{self.url}{sep_url}{name}")
+
+    @property
+    def name(self) -> str:
+        """The last part of the path."""
+        return self.path.rstrip("/").rsplit("/", 1)[-1]
+
+    @property
+    def parent(self) -> FsPath:
+        """The folder holding this path."""
+        url = self.url.rsplit("/", 1)[0] if "/" in self.url.split("://", 1)[-1] else self.url
+        return FsPath(self.fs, self.fs._parent(self.path), url)
+
+    @property
+    def atomic_put(self) -> bool:
+        """Whether one ``pipe_file`` writes a whole file atomically here (:data:`ATOMIC_PUT_PROTOCOLS`)."""
+        return bool(_protocols(self.fs) & ATOMIC_PUT_PROTOCOLS)
+
+    @property
+    def has_folders(self) -> bool:
+        """Whether folders exist on their own here (not on an object store, where they are key prefixes)."""
+        return not _protocols(self.fs) & _NO_FOLDER_PROTOCOLS
+
+    def exists(self) -> bool:
+        """Whether a file or folder is there."""
+        return bool(self.fs.exists(self.path))
+
+    def is_dir(self) -> bool:
+        """Whether a folder (or, on an object store, a non-empty prefix) is there."""
+        return bool(self.fs.isdir(self.path))
+
+    def is_file(self) -> bool:
+        """Whether a file is there."""
+        if self._kind is not None:
+            return self._kind == "file"
+        return bool(self.fs.isfile(self.path))
+
+    def read_bytes(self) -> bytes:
+        """The file's bytes (``FileNotFoundError`` / ``IsADirectoryError`` naming the URL)."""
+        try:
+            return bytes(self.fs.cat_file(self.path))
+        except (FileNotFoundError, IsADirectoryError):
+            if self.is_dir():
+                raise IsADirectoryError(f"{self}: is a folder") from None
+            raise FileNotFoundError(f"{self}: no such file") from None
+
+    def glob(self, pattern: str) -> list[FsPath]:
+        """The entries of this folder whose name matches ``pattern`` (one listing; none if no folder)."""
+        import fnmatch
+
+        self.fs.invalidate_cache(self.path)  # files written by other machines since the last listing
+        try:
+            listing = self.fs.ls(self.path, detail=True)
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+        found = []
+        for info in listing:
+            child = self / str(info["name"]).rstrip("/").rsplit("/", 1)[-1]
+            if fnmatch.fnmatchcase(child.name, pattern):
+                child._kind = str(info.get("type", ""))
+                found.append(child)
+        return sorted(found, key=lambda p: p.name)
+
+    def mkdir(self, parents: bool = True, exist_ok: bool = True) -> None:
+        """Create the folder (nothing to do on an object store)."""
+        if self.has_folders:
+            self.fs.makedirs(self.path, exist_ok=exist_ok)
+
+    def rmdir(self) -> None:
+        """Remove the folder if empty (``OSError`` otherwise; nothing to do on an object store)."""
+        if self.has_folders:
+            if self.fs.ls(self.path):
+                raise OSError(f"{self}: folder not empty")
+            self.fs.rmdir(self.path)
+
+
+def write_bytes_url(dest: FsPath, data: bytes) -> None:
+    """Write ``data`` to ``dest`` atomically, replacing it if it exists.
+
+    Where one write is atomic (:data:`ATOMIC_PUT_PROTOCOLS`: object stores and
+    the in-memory file system) it is one ``pipe_file``; elsewhere ``data`` is
+    written to a hidden temporary file in the same folder
+    (``.NAME.<random>.tmp``), then ``fs.mv`` moves it onto ``dest`` (the local
+    file system: one ``rename``, atomic), and a failed write removes the
+    temporary file. Errors: :class:`OutputLocationError`, one line naming the URL.
+    """
+    fs = dest.fs
+    try:
+        if dest.atomic_put:
+            fs.pipe_file(dest.path, data)
+            return
+        tmp = dest.parent / f".{dest.name}.{uuid.uuid4().hex}.tmp"
+        try:
+            fs.pipe_file(tmp.path, data)
+            fs.mv(tmp.path, dest.path)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                fs.rm_file(tmp.path)
+            raise
+    except OSError as exc:
+        raise OutputLocationError(f"{dest}: cannot write it ({_error_detail(exc)})") from None
+
+
+def probe_writable_url(folder: FsPath) -> None:
+    """Raise :class:`OutputLocationError` unless a file can be written into ``folder`` (a URL).
+
+    Like the local probe: a small hidden file is written and deleted, in
+    ``folder`` or, when it does not exist yet, in its nearest existing parent
+    (an object store has no folders: right under the prefix). Nothing is left
+    behind. A file where a folder should be is refused too.
+    """
+    fs = folder.fs
+    where = folder.path
+    try:
+        if folder.has_folders:
+            while not fs.isdir(where):
+                if fs.isfile(where):
+                    what = "is a file" if where == folder.path else f"{where} is a file"
+                    raise OutputLocationError(f"{folder}: {what}, not a folder")
+                parent = fs._parent(where)
+                if parent == where:
+                    break
+                where = parent
+        probe = f"{where.rstrip('/')}/.roadsurface-probe.{uuid.uuid4().hex}"
+        fs.pipe_file(probe, b"")
+        fs.rm_file(probe)
+    except OutputLocationError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure of the probe means "cannot write there"
+        raise OutputLocationError(f"{folder}: cannot write there ({type(exc).__name__}: {_error_detail(exc)})") from None

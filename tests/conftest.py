@@ -39,3 +39,13 @@ def synthetic_run(
 def make_run():
     """Factory of synthetic runs."""
     return synthetic_run
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A Dask LocalCluster of two worker processes (one thread each), shared by a test module's tests;
+    its scheduler address (``tcp://127.0.0.1:PORT``), for ``--scheduler`` and ``_cluster.connect``."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as lc:
+        yield lc.scheduler_address

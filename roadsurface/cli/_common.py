@@ -165,6 +165,24 @@ class RoadsurfaceGroup(TyperGroup):
                      EXIT_FAILED)
 
 
+SCHEDULER_HELP = ("Dask scheduler: local:N (a local cluster of N worker processes) or a scheduler address "
+                  "(tcp://host:8786); default: run on this machine as before (docs/cluster.md).")
+"""The help of every command's ``--scheduler`` option."""
+
+
+def scheduler_spec(text: str | None) -> Any:
+    """``--scheduler`` read with :func:`roadsurface._cluster.parse_scheduler` (None when not given);
+    a malformed value is a one-line usage error (exit 2)."""
+    if text is None:
+        return None
+    from .._cluster import ClusterError, parse_scheduler
+
+    try:
+        return parse_scheduler(text)
+    except ClusterError as exc:
+        fail(str(exc))
+
+
 def write_stdout(text: str) -> None:
     """Write ``text`` to stdout unchanged (no Rich processing), flushed."""
     sys.stdout.write(text)

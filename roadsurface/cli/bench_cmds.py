@@ -9,7 +9,15 @@ from pathlib import Path
 
 import typer
 
-from ._common import EXIT_FAILED, err_console, fail, say, user_errors
+from ._common import (
+    EXIT_FAILED,
+    SCHEDULER_HELP,
+    err_console,
+    fail,
+    say,
+    scheduler_spec,
+    user_errors,
+)
 
 study_app = typer.Typer(
     name="study",
@@ -72,6 +80,8 @@ def benchmark_cmd(
     jobs: int | None = typer.Option(None, help="Parallel simulation processes (default: one per usable core)."),
     force: bool = typer.Option(False, "--force", help="Replace an earlier benchmark folder OUT."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help=SCHEDULER_HELP + " Every worker must reach the run folders and OUT's parent."),
 ) -> None:
     """Benchmark every model on the same windows and seeds; write the leaderboard.
 
@@ -83,23 +93,31 @@ def benchmark_cmd(
     and prediction time and storage. The speed-only and majority baselines
     show how much a catalog gives away without physics.
 
+    With --scheduler every fit (family x catalog x seed; the ensemble, which
+    votes its fitted members, excepted) and the scoring of the test runs are
+    tasks on a Dask cluster; the leaderboard's numbers equal a run without
+    it, only the timings differ. Catalogs to simulate are simulated here.
+
     \b
     Examples:
       roadsurface benchmark --out bench/                      # thesis + protocol catalogs, 3 seeds
       roadsurface benchmark --out bench/ --runs thesis=runs/ --catalog thesis --models nw,lightgbm,majority
+      roadsurface benchmark --out bench/ --scheduler local:2 --models nw,logistic,majority,speed_only
     """
+    from .._cluster import ClusterError
     from ..evaluation.scoring import PipelineError
     from ..workflows.benchmark import DEFAULT_MODELS, BenchmarkOptions, benchmark
 
+    scheduler_spec(scheduler)
     opts = BenchmarkOptions(
         out=out, catalogs=tuple(catalog), runs=_run_folders(runs), models=_names(models, "--models") or DEFAULT_MODELS,
         seeds=_seeds(seeds), thesis_normalisation=_names(thesis_normalisation, "--thesis-normalisation") or (),
         window=window, quick=quick, epochs=epochs, latency_sample=latency_sample, n_boot=n_boot, jobs=jobs, force=force,
-        progress=progress, command=_command_line())
+        progress=progress, command=_command_line(), scheduler=scheduler)
     try:
         with user_errors():
             doc = benchmark(opts, console=err_console)
-    except PipelineError as exc:
+    except (PipelineError, ClusterError) as exc:
         fail(str(exc), EXIT_FAILED)
     best: dict[str, tuple[str, float]] = {}
     for e in doc["entries"]:

@@ -4,13 +4,16 @@
 :mod:`roadsurface.data.importer`), ``inspect`` shows what a run folder holds,
 ``validate`` checks a CSV, a run file or a run folder (exit 1 with the reasons
 when invalid), and ``catalog`` prints a scenario catalog (the thesis's by
-default).
+default) or, as ``catalog sweep``, writes a factorial one
+(:func:`~roadsurface.data.sweep.sweep_catalog`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import StrEnum
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -19,9 +22,10 @@ from rich.markup import escape
 from rich.progress import track
 from rich.table import Table
 from rich.text import Text
+from typer.core import TyperCommand
 
-from .._io import OutputExistsError
-from ..data.catalog import SPLITS, Catalog, CatalogError
+from .._io import OutputExistsError, check_output_file, write_text
+from ..data.catalog import ALL_MANEUVERS, SPEEDLESS_MANEUVERS, SPLITS, Catalog, CatalogError
 from ..data.channels import CHANNELS
 from ..data.column_checks import DEFAULT_MAX_GAP
 from ..data.column_map import EXTRA_COLUMNS, load_mapping_file, merge_mappings, parse_mapping
@@ -34,6 +38,8 @@ from ..data.resampling import DEFAULT_PERIOD_S, METHODS
 from ..data.run_checks import validate_run_file, validate_run_folder
 from ..data.run_folders import RunSet, read_runs
 from ..data.samples import ImportOptions
+from ..data.surfaces import surface_library
+from ..data.sweep import SweepError, describe_counts, sweep_catalog, sweep_counts
 from ..data.units import TIME_UNIT_CHOICES
 from ._common import (
     EXIT_INVALID,
@@ -44,6 +50,7 @@ from ._common import (
     fail,
     note_line,
     one_line,
+    say,
     show_table,
     user_errors,
     warn_line,
@@ -319,7 +326,8 @@ def catalog_cmd(
     source: str = typer.Argument(
         "thesis", help="thesis (the shipped Tables 5.3-5.5 catalog), transitions (surface changes during "
                        "every maneuver), protocol (the large balanced evaluation catalog: 300 test, 240 train, "
-                       "60 validation runs) or a .csv/.toml file."),
+                       "60 validation runs), generalisation (the thesis test runs under changed conditions), "
+                       "a .csv/.toml file, or sweep to build a factorial catalog (roadsurface catalog sweep --help)."),
     fmt: CatalogFormat = typer.Option(CatalogFormat.table, "--format", help="table (Rich) or csv (to stdout)."),
     split: str | None = typer.Option(None, help="Only rows of this split: trainval, train, val or test."),
 ) -> None:
@@ -332,6 +340,9 @@ def catalog_cmd(
     Example: roadsurface catalog transitions --split test
 
     Example: roadsurface catalog protocol --split test --format csv > protocol_test.csv
+
+    Large factorial catalogs (every vehicle x surface x maneuver x speed x seed)
+    come from `roadsurface catalog sweep`; see `roadsurface catalog sweep --help`.
     """
     if split is not None and split not in SPLITS:
         fail(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
@@ -366,9 +377,151 @@ def catalog_cmd(
     console.print(totals, highlight=False)
 
 
+# ----------------------------------------------------------------------------- catalog sweep
+
+SWEEP = "sweep"
+"""``roadsurface catalog sweep ...`` builds a factorial catalog instead of printing one."""
+
+ALL_VALUES = "all"
+"""Factor value that stands for every known value (vehicles, surfaces, maneuvers)."""
+
+_SWEEP_OPTIONS = {"vehicles": "--vehicles", "surfaces": "--surfaces", "maneuvers": "--maneuvers",
+                  "speeds_kmh": "--speeds", "seeds": "--seeds", "durations": "--duration",
+                  "sensor_models": "--sensor-models", "split_fractions": "--split-fractions",
+                  "split_by": "--split-by", "group_by": "--group-by"}
+"""Parameter of :func:`~roadsurface.data.sweep.sweep_catalog` -> the option that sets it (for messages)."""
+
+
+def _items(text: str, option: str, every: Sequence[str] | None = None) -> list[str]:
+    """The comma-separated items of ``text``; ``all`` expands to ``every`` where given."""
+    items = [part.strip() for part in text.split(",")]
+    if not text.strip() or any(not part for part in items):
+        fail(f"{option}: {text!r} has an empty item; give comma-separated values, e.g. {option} a,b")
+    if every is not None and items == [ALL_VALUES]:
+        return list(every)
+    return items
+
+
+def _numbers(text: str, option: str, unit: str) -> list[float]:
+    out: list[float] = []
+    for item in _items(text, option):
+        try:
+            out.append(float(item))
+        except ValueError:
+            fail(f"{option}: {item!r} is not a number ({unit})")
+    return out
+
+
+def _sweep_duration_s(cat: Catalog) -> float:
+    """Simulated time of every run: its ``duration_s``, else the duration the simulator would choose."""
+    from ..simulator.batch import scenario_plan
+
+    cache: dict[tuple[str, float | None, float], float] = {}
+    total = 0.0
+    for sc in cat:
+        if sc.duration_s is not None:
+            total += sc.duration_s
+            continue
+        key = (sc.maneuver, sc.target_speed_kmh, sc.lowest_mu)
+        if key not in cache:
+            cache[key] = scenario_plan(sc).duration_s
+        total += cache[key]
+    return total
+
+
+def catalog_sweep_cmd(
+    out: Path = typer.Option(..., "--out", "-o", help="CSV file to write the catalog to (refused if it exists, "
+                             "unless --force)."),
+    vehicles: str | None = typer.Option(None, "--vehicles", help="Comma-separated vehicles of `roadsurface "
+                                        "vehicles`, or all; default: the default car (c_class_hatchback)."),
+    surfaces: str = typer.Option(..., "--surfaces", help="Comma-separated surface types (asphalt_dry, asphalt_wet, "
+                                 "concrete_dry, cobblestone_dry, cobblestone_wet, snow, ice), friction "
+                                 "coefficients mu in (0, 2] (0.5), or all (every surface type)."),
+    maneuvers: str = typer.Option(..., "--maneuvers", help="Comma-separated maneuvers, or all (the 13)."),
+    speeds: str = typer.Option("", "--speeds", help="Comma-separated target speeds in km/h, in (0, 400]. "
+                               "increasing_speed and accelerate_and_brake define their own speed: one run per "
+                               "combination, not one per speed."),
+    seeds: int = typer.Option(1, "--seeds", help="Runs per combination (seed indices 0..N-1); each run's seed "
+                              "is a hash of its run id."),
+    duration: float | None = typer.Option(None, "--duration", help="Duration of every run in s; default: the "
+                                          "simulator's, long enough to complete the maneuver."),
+    sensor_models: str = typer.Option("", "--sensor-models", help="Comma-separated sensor models (ideal, "
+                                      "production) as a factor; default: none named (the simulator's default)."),
+    split_fractions: str = typer.Option("0.7,0.15,0.15", "--split-fractions", help="Train, validation and test "
+                                        "fractions; each run's split is a hash of its run id."),
+    split_by: str = typer.Option("run", "--split-by", help="run (each run on its own) or condition (all seeds of "
+                                 "one combination in one split)."),
+    group_by: str = typer.Option("vehicle", "--group-by", help="Comma-separated factors (vehicle, surface, "
+                                 "maneuver, speed, sensor_model, seed) whose values fill the group column that "
+                                 "`roadsurface evaluate` breaks accuracy down by; none for no group."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
+) -> None:
+    """Build a factorial catalog: every vehicle x surface x maneuver x speed x sensor model x seed.
+
+    Rows are ordered vehicle, surface, maneuver, speed, sensor model, seed (the
+    last fastest); run ids name the combination
+    (sweep-<vehicle>-<surface>-<maneuver>-<speed>-s<k>). Prints one line: the
+    runs per factor value and the total simulated time. docs/sweep.md has the
+    details.
+
+    Example: roadsurface catalog sweep --vehicles all --surfaces asphalt_dry,ice,0.5
+    --maneuvers double_lane_change,straight --speeds 30,60,90 --seeds 3 --out sweep.csv
+
+    Then: roadsurface simulate --catalog sweep.csv --jobs 2 --out runs/sweep
+    """
+    from ..simulator.vehicles import DEFAULT_VEHICLE, available_vehicles
+
+    with user_errors():
+        check_output_file(out, force)
+    known = list(available_vehicles())
+    library = surface_library()
+    try:
+        fractions = _numbers(split_fractions, "--split-fractions", "a fraction")
+        speeds_kmh = _numbers(speeds, "--speeds", "km/h") if speeds.strip() else []
+        groups = [] if group_by.strip() in ("", "none") else _items(group_by, "--group-by")
+        cat = sweep_catalog(
+            _items(vehicles or DEFAULT_VEHICLE, "--vehicles", known), _items(surfaces, "--surfaces", sorted(library)),
+            _items(maneuvers, "--maneuvers", ALL_MANEUVERS), speeds_kmh, seeds,
+            durations=duration, sensor_models=_items(sensor_models, "--sensor-models") if sensor_models else ("",),
+            split_fractions=fractions, split_by=split_by, group_by=groups, known_vehicles=known, library=library,
+            name=str(out),
+        )
+    except SweepError as exc:
+        fail(f"{_SWEEP_OPTIONS.get(exc.factor, exc.factor)}: {exc}")
+    except CatalogError as exc:
+        fail(str(exc))
+    speedless = sum(1 for sc in cat if sc.maneuver in SPEEDLESS_MANEUVERS)
+    counts = sweep_counts(cat, collapsed=speedless * max(0, len(speeds_kmh) - 1))
+    total_s = _sweep_duration_s(cat)
+    with user_errors():
+        write_text(out, _catalog_frame(cat).to_csv(index=False), force=force)
+    say(f"wrote {out}: {describe_counts(counts)}; {total_s / 3600.0:.4g} h simulated in all ({total_s:.0f} s)")
+
+
+class _CatalogCommand(TyperCommand):
+    """``roadsurface catalog``: ``catalog sweep ...`` hands its arguments to :func:`catalog_sweep_cmd`.
+
+    One command keeps ``roadsurface catalog [NAME|FILE]`` as it was (a Click
+    group would read NAME as a subcommand); the first argument ``sweep``
+    selects the sweep command, whose usage line and ``--help`` are its own.
+    """
+
+    def make_context(self, info_name: str | None, args: list[str], parent: Any = None,
+                     **extra: Any) -> Any:
+        if args and args[0] == SWEEP:
+            name = f"{info_name or 'catalog'} {SWEEP}"
+            return _SWEEP_COMMAND.make_context(name, list(args[1:]), parent=parent, **extra)
+        return super().make_context(info_name, args, parent=parent, **extra)
+
+
+_sweep_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
+_sweep_app.command(SWEEP)(catalog_sweep_cmd)
+_SWEEP_COMMAND = typer.main.get_command(_sweep_app)
+
+
 def register(app: typer.Typer) -> None:
     """Add this module's subcommands to ``app``."""
     app.command("import")(import_cmd)
     app.command("inspect")(inspect_cmd)
     app.command("validate")(validate_cmd)
-    app.command("catalog")(catalog_cmd)
+    app.command("catalog", cls=_CatalogCommand)(catalog_cmd)

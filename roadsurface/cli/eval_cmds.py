@@ -8,7 +8,16 @@ from pathlib import Path
 
 import typer
 
-from ._common import EXIT_FAILED, err_console, fail, say, show_table, user_errors
+from ._common import (
+    EXIT_FAILED,
+    SCHEDULER_HELP,
+    err_console,
+    fail,
+    say,
+    scheduler_spec,
+    show_table,
+    user_errors,
+)
 
 
 def _command_line() -> str:
@@ -183,6 +192,11 @@ def register(app: typer.Typer) -> None:
         val_fraction: float = typer.Option(0.1, help="Share of runs held out for validation (by run)."),
         force: bool = typer.Option(False, "--force", help="Overwrite an existing model folder."),
         progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+        stream: bool = typer.Option(False, "--stream", help="lstm, nw: read the windows lazily from the run "
+                                    "files instead of loading them all, so memory stays within --memory-budget "
+                                    "whatever the catalog size (docs/streaming.md)."),
+        memory_budget: float | None = typer.Option(None, "--memory-budget", min=0.001, help="With --stream: MiB "
+                                                   "of decoded samples held at once (default 512)."),
     ) -> None:
         """Train one model on a folder of runs and save it (normaliser included).
 
@@ -201,6 +215,7 @@ def register(app: typer.Typer) -> None:
           roadsurface train --model nw --runs runs/ --out models/nw
           roadsurface train --model lightgbm --features both --runs runs/ --out models/gbm
           roadsurface train --model lstm --runs runs/ --out models/lstm --params tune/best_params.json
+          roadsurface train --model lstm --stream --memory-budget 256 --runs sweep/ --out models/lstm
         """
         from ..evaluation.scoring import PipelineError
         from ..workflows.fitting import DEFAULT_NORMALISATION
@@ -223,7 +238,8 @@ def register(app: typer.Typer) -> None:
                     model, runs, out, preset=preset, seed=seed, normalisation=norm,
                     window=window, val_fraction=val_fraction, bandwidth=bandwidth, n_neighbors=neighbors,
                     tune=tune, lstm_params=lstm_params, backend=backend, features=features, force=force,
-                    progress=progress, console=err_console,
+                    progress=progress, console=err_console, stream=stream,
+                    memory_budget_bytes=None if memory_budget is None else int(memory_budget * 2**20),
                 )
         except PipelineError as exc:
             fail(str(exc), EXIT_FAILED)
@@ -269,6 +285,8 @@ def register(app: typer.Typer) -> None:
         measurement_plots: bool = typer.Option(True, "--measurement-plots/--no-measurement-plots", help="Draw each run's 15 channels (Appendix B) in the report."),
         force: bool = typer.Option(False, "--force", help="Overwrite earlier results in OUT."),
         progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+        scheduler: str | None = typer.Option(
+            None, "--scheduler", help=SCHEDULER_HELP + " Every worker must reach --model and --runs."),
     ) -> None:
         """Evaluate a saved model on runs: accuracy per run, confusion matrix, timings, report.
 
@@ -277,20 +295,27 @@ def register(app: typer.Typer) -> None:
         model was trained on; runs it was trained on are refused. OUT is
         written whole once complete; --force replaces an earlier result folder.
 
+        With --scheduler the model's predictions are computed on a Dask
+        cluster, one task per shard of runs (each task loads the model folder
+        and reads its runs itself); the numbers equal a run without it, only
+        the timings differ.
+
         Example: roadsurface evaluate --model out/models/lstm --runs my_logs/ --out eval/
         """
+        from .._cluster import ClusterError
         from ..evaluation.scoring import PipelineError
         from ..workflows.evaluate import evaluate
 
+        scheduler_spec(scheduler)
         try:
             with user_errors():
                 doc = evaluate(
                     model, runs, out, split=None if split == "all" else split, name=name,
                     latency_sample=latency_sample, allow_train_runs=allow_train_runs, force=force,
                     progress=progress, console=err_console, command=_command_line(),
-                    measurement_plots=measurement_plots,
+                    measurement_plots=measurement_plots, scheduler=scheduler,
                 )
-        except PipelineError as exc:
+        except (PipelineError, ClusterError) as exc:
             fail(str(exc), EXIT_FAILED)
         _summary_table(doc)
         say(f"report: {out / 'report.md'}")

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from ._common import EXIT_FAILED, EXIT_USAGE, console, fail, say, user_errors
+from ._common import (
+    EXIT_FAILED,
+    EXIT_USAGE,
+    SCHEDULER_HELP,
+    console,
+    fail,
+    say,
+    scheduler_spec,
+    user_errors,
+)
 
 
 class ExportFormat(StrEnum):
@@ -40,7 +50,8 @@ FIGURE_FILE = "tuning_history.png"
 def tune_cmd(
     runs: Path = typer.Option(..., "--runs", help="Run folder (simulated or imported) with train/trainval runs."),
     out: Path = typer.Option(..., "--out", "-o", help=f"Folder for {BEST_FILE}, {TRIALS_FILE}, {FIGURE_FILE} and the default study file."),
-    trials: int = typer.Option(20, "--trials", min=1, help="Trials this worker runs (others may share the study)."),
+    trials: int = typer.Option(20, "--trials", min=1, help="Trials this worker runs (others may share the study); "
+                               "with --scheduler: the trials of all the cluster's workers together."),
     timeout: float | None = typer.Option(None, "--timeout", help="Stop starting new trials after this many seconds."),
     storage: str | None = typer.Option(
         None, "--storage",
@@ -55,9 +66,12 @@ def tune_cmd(
     normalisation: Normalisation = typer.Option(Normalisation.zscore, "--normalisation", help="Channel normalisation, fitted on the training runs: zscore (the default of train and reproduce too), thesis (eq. 5.1) or minmax."),
     val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of trainval runs held out for validation (by run)."),
     split_seed: int = typer.Option(0, "--split-seed", help="Seed of the run-wise train/validation split."),
-    seed: int | None = typer.Option(None, "--seed", help="Sampler seed; give each worker its own (default random)."),
+    seed: int | None = typer.Option(None, "--seed", help="Sampler seed; give each worker its own (default random). "
+                                    "With --scheduler, worker task k samples with seed + k."),
     threads: int | None = typer.Option(None, "--threads", help="Torch threads for this worker."),
     force: bool = typer.Option(False, "--force", help=f"Overwrite a {BEST_FILE} written for another study."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help=SCHEDULER_HELP + " The trials are spread over the workers, one study shared through the scheduler."),
 ) -> None:
     """Search the LSTM architecture with Hyperband over Table 5.6's space.
 
@@ -66,8 +80,19 @@ def tune_cmd(
     stops weak trials early. The study is stored (SQLite by default), so the
     same command resumes it, and several workers share it:
 
+    \b
       roadsurface tune --runs runs/ --out tune/ --trials 50
       roadsurface tune --runs runs/ --out tune/ --storage sqlite:///$PWD/tune/study.db --seed 2 &
+
+    On a Dask cluster, one task per worker runs its share of --trials in the
+    same study (held by the scheduler; Hyperband prunes across all workers);
+    the windows are sent to every worker once. With local:N the scheduler
+    writes every trial to the study file as it finishes; with a remote
+    scheduler the trials are added to --storage when the tasks end:
+
+    \b
+      roadsurface tune --runs runs/ --out tune/ --trials 50 --seed 0 --scheduler local:2
+      roadsurface tune --runs runs/ --out tune/ --trials 200 --scheduler tcp://10.0.0.5:8786
 
     Writes best_params.json (LSTMClassifier arguments and the study's tally),
     trials.csv and tuning_history.png in --out; train the chosen network with
@@ -76,11 +101,14 @@ def tune_cmd(
     """
     import optuna
 
+    from .. import _cluster
+    from .._cluster import ClusterError, n_workers
     from .._io import check_output_dir, read_json, write_json, write_text
     from ..data.run_folders import read_runs
     from ..data.windows import protocol_datasets
     from ..models.hyperband import best_params, default_storage, make_study, tune
 
+    spec = scheduler_spec(scheduler)
     with user_errors():
         check_output_dir(out, force=True, marker=None, inputs=(runs,))
     best_path = out / BEST_FILE
@@ -90,44 +118,75 @@ def tune_cmd(
         if previous.get("study") != study:
             fail(f"{best_path} holds study {previous.get('study')!r}, not {study!r}; pass --force to overwrite it")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    with user_errors():
-        run_set = read_runs(runs)
-        data = protocol_datasets(run_set, method=normalisation.value, val_fraction=val_fraction, seed=split_seed)
-        if len(data.train) == 0:
-            fail(f"{runs}: no training windows (runs shorter than 10 samples?)")
-        if len(data.val) == 0:
-            fail(f"{runs}: no validation windows; add runs or raise --val-fraction")
-        url = storage or default_storage(out)
-        make_study(url, study, min_epochs, max_epochs, seed=seed)
-    say(
-        f"study {study} at {url}: {len(data.train)} training / {len(data.val)} validation windows "
-        f"from {len(data.train_ids)} / {len(data.val_ids)} runs"
-    )
-    try:
-        result = tune(
-            data.train.X, data.train.surface, data.val.X, data.val.surface, url, study,
-            n_trials=trials, timeout=timeout, min_epochs=min_epochs, max_epochs=max_epochs,
-            batch_size=batch_size, cell_activation=activation.value, seed=seed, num_threads=threads,
-            show_progress_bar=True,
+    with contextlib.ExitStack() as stack:
+        client = None
+        if spec is not None:  # connect first: an unreachable scheduler fails before the runs are read
+            try:
+                client = stack.enter_context(_cluster.connect(spec))
+            except ClusterError as exc:
+                fail(str(exc), EXIT_FAILED)
+            say(f"tuning on {spec.text}: {n_workers(client)} worker(s)")
+        with user_errors():
+            run_set = read_runs(runs)
+            data = protocol_datasets(run_set, method=normalisation.value, val_fraction=val_fraction, seed=split_seed)
+            if len(data.train) == 0:
+                fail(f"{runs}: no training windows (runs shorter than 10 samples?)")
+            if len(data.val) == 0:
+                fail(f"{runs}: no validation windows; add runs or raise --val-fraction")
+            url = storage or default_storage(out)
+            make_study(url, study, min_epochs, max_epochs, seed=seed)
+        say(
+            f"study {study} at {url}: {len(data.train)} training / {len(data.val)} validation windows "
+            f"from {len(data.train_ids)} / {len(data.val_ids)} runs"
         )
-    except (RuntimeError, optuna.exceptions.OptunaError) as exc:
-        fail(f"tuning failed: {exc}", EXIT_FAILED)
-    try:
-        best = best_params(result, url)
-    except ValueError as exc:
-        fail(str(exc), EXIT_FAILED)
-    best.update({"cell_activation": activation.value, "normalisation": normalisation.value,
-                 "max_epochs": max_epochs, "batch_size": batch_size})
-    write_json(best_path, best, force=True)
-    write_text(out / TRIALS_FILE, result.trials_dataframe().to_csv(index=False), force=True)
-    _plot_history(result, out / FIGURE_FILE)
-    t = best["trials"]
-    console.print(
-        f"best val accuracy [bold]{best['val_accuracy']:.4f}[/] (trial {best['trial']}): "
-        f"hidden_sizes={best['hidden_sizes']} dropout={best['dropout']} l1={best['l1']:g}; "
-        f"{t['complete']} complete, {t['pruned']} pruned, {t['failed']} failed"
+        try:
+            if client is None:
+                result = tune(
+                    data.train.X, data.train.surface, data.val.X, data.val.surface, url, study,
+                    n_trials=trials, timeout=timeout, min_epochs=min_epochs, max_epochs=max_epochs,
+                    batch_size=batch_size, cell_activation=activation.value, seed=seed, num_threads=threads,
+                    show_progress_bar=True,
+                )
+            else:
+                result = _tune_on_cluster(client, data, url, study, trials, timeout, min_epochs, max_epochs,
+                                          batch_size, activation.value, seed, threads)
+        except ClusterError as exc:
+            fail(str(exc), EXIT_FAILED)
+        except (RuntimeError, optuna.exceptions.OptunaError) as exc:
+            fail(f"tuning failed: {exc}", EXIT_FAILED)
+        try:
+            best = best_params(result, url)
+        except ValueError as exc:
+            fail(str(exc), EXIT_FAILED)
+        best.update({"cell_activation": activation.value, "normalisation": normalisation.value,
+                     "max_epochs": max_epochs, "batch_size": batch_size})
+        write_json(best_path, best, force=True)
+        write_text(out / TRIALS_FILE, result.trials_dataframe().to_csv(index=False), force=True)
+        _plot_history(result, out / FIGURE_FILE)
+        t = best["trials"]
+        console.print(
+            f"best val accuracy [bold]{best['val_accuracy']:.4f}[/] (trial {best['trial']}): "
+            f"hidden_sizes={best['hidden_sizes']} dropout={best['dropout']} l1={best['l1']:g}; "
+            f"{t['complete']} complete, {t['pruned']} pruned, {t['failed']} failed"
+        )
+        say(f"wrote {best_path}, {out / TRIALS_FILE}, {out / FIGURE_FILE}")
+
+
+def _tune_on_cluster(client: Any, data: Any, url: str, study: str, trials: int, timeout: float | None,
+                     min_epochs: int, max_epochs: int, batch_size: int, activation: str, seed: int | None,
+                     threads: int | None) -> Any:
+    """``tune --scheduler``: the study's trials on the Dask cluster (ClusterError when a task fails for good)."""
+    from ..models.hyperband import tune_on_cluster
+
+    def progress(done: int, total: int) -> None:
+        say(f"worker task {done}/{total} done")
+
+    return tune_on_cluster(
+        client, data.train.X, data.train.surface, data.val.X, data.val.surface, url, study,
+        n_trials=trials, timeout=timeout, min_epochs=min_epochs, max_epochs=max_epochs,
+        batch_size=batch_size, cell_activation=activation, seed=seed, num_threads=threads,
+        progress=progress,
     )
-    say(f"wrote {best_path}, {out / TRIALS_FILE}, {out / FIGURE_FILE}")
 
 
 def _plot_history(study: Any, path: Path) -> None:

@@ -3,15 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.markup import escape
 
-from ._common import EXIT_FAILED, err_console, fail, say, user_errors
+from ._common import (
+    EXIT_FAILED,
+    SCHEDULER_HELP,
+    err_console,
+    fail,
+    say,
+    scheduler_spec,
+    user_errors,
+)
 
 
 def simulate(
-    out: Path = typer.Option(..., "--out", help="Folder to write the runs into (Parquet + manifest.json)."),
+    out: str = typer.Option(..., "--out", help="Folder to write the runs into (Parquet + manifest.json): a path, "
+                            "or an fsspec URL such as s3://bucket/runs (docs/fsspec.md)."),
     catalog: str = typer.Option(
         "thesis", "--catalog",
         help="'thesis' for the 146 runs of Tables 5.3-5.5, 'transitions' for surface changes during every "
@@ -33,6 +43,9 @@ def simulate(
                                 "JSON/TOML file (default: the C-class hatchback)."
     ),
     force: bool = typer.Option(False, "--force", help="Overwrite runs that already exist in --out."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help=SCHEDULER_HELP + " Every worker must reach --out."),
+    shard_runs: int = typer.Option(64, "--shard-runs", min=1, help="Runs per cluster task (with --scheduler)."),
 ) -> None:
     """Simulate a scenario catalog and write the runs (15 channels + ground truth at 10 Hz).
 
@@ -48,10 +61,16 @@ def simulate(
     Example: roadsurface simulate --catalog transitions --jobs 2 --out runs/transitions
 
     Example: roadsurface simulate --catalog protocol --jobs 2 --out runs/protocol
+
+    Example: roadsurface simulate --catalog sweep.csv --scheduler local:2 --out runs/sweep
+
+    With --scheduler the runs are simulated on a Dask cluster, a task per
+    shard of --shard-runs runs; each task writes its runs, and the manifest
+    lists them once every task is done (a lost worker's task is retried).
     """
     from .._io import check_output_dir
     from ..data.catalog import FRICTION_LAWS, SENSOR_MODELS, Catalog
-    from ..data.run_folders import check_runs_writable, write_runs
+    from ..data.run_folders import check_runs_writable, is_url, write_runs
     from ..simulator import simulate_catalog
     from ..simulator.batch import check_scenarios
     from ..simulator.vehicles import vehicle_by_name
@@ -62,26 +81,58 @@ def simulate(
         fail(f"--friction-law must be one of {', '.join(FRICTION_LAWS)}, got {friction_law!r}")
     if noise and sensors == "production":
         fail("--noise adds to ideal sensors; it cannot be combined with --sensors production")
+    spec = scheduler_spec(scheduler)
+    target: str | Path = out if is_url(out) else Path(out)
     with user_errors():
-        check_output_dir(out, force, marker=None)
+        if isinstance(target, Path):
+            check_output_dir(target, force, marker=None)
         cat = Catalog.load(catalog).filter(split=split, only=list(only) if only else None)
         if len(cat) == 0:
             fail(f"catalog {catalog}: no rows match --split {split}")
         veh = vehicle_by_name(vehicle) if vehicle is not None else None
         check_scenarios(list(cat), default_law=friction_law or "")  # names, vehicles: before the simulation
-        check_runs_writable(out, [s.run_id for s in cat], force)
+        check_runs_writable(target, [s.run_id for s in cat], force)
+    if spec is not None:
+        _simulate_on_cluster(cat, target, spec, shard_runs, force, noise, veh, friction_law, sensors)
+        return
     with user_errors():
         result = simulate_catalog(cat, jobs=jobs, progress=True, noise=noise or None, vehicle=veh,
                                   friction_law=friction_law or "", sensor_model=sensors or "")
     with user_errors():
-        write_runs(result.runs, out, force=force)
+        write_runs(result.runs, target, force=force)
     say(
         f"wrote {len(result.runs)} run(s) to {out} "
         f"({result.simulated_time_s:.0f} s simulated in {result.wall_time_s:.1f} s, "
         f"{result.realtime_factor:.1f}x real time)"
     )
-    if result.failures:
-        for run_id, msg in result.failures.items():
+    _report_failures(result.failures)
+
+
+def _simulate_on_cluster(cat: Any, target: str | Path, spec: Any, shard_runs: int, force: bool, noise: bool,
+                         veh: Any, friction_law: str | None, sensors: str | None) -> None:
+    from .._cluster import ClusterError
+    from ..simulator.noise import SensorNoise
+    from ..workflows.cluster_sim import simulate_on_cluster
+
+    try:
+        with user_errors():
+            result = simulate_on_cluster(
+                cat, str(target), spec, shard_runs=shard_runs, force=force, progress=True,
+                noise=SensorNoise() if noise else None, vehicle=veh, friction_law=friction_law or "",
+                sensor_model=sensors or "")
+    except ClusterError as exc:
+        fail(str(exc), EXIT_FAILED)
+    say(
+        f"wrote {len(result.files)} run(s) to {target} with {result.n_tasks} task(s) on {spec.text} "
+        f"({result.n_workers} worker(s); {result.simulated_time_s:.0f} s simulated in {result.wall_time_s:.1f} s, "
+        f"{result.realtime_factor:.1f}x real time)"
+    )
+    _report_failures(result.failures)
+
+
+def _report_failures(failures: dict[str, str]) -> None:
+    if failures:
+        for run_id, msg in failures.items():
             err_console.print(f"[bold red]failed:[/] {escape(f'{run_id}: {msg}')}", highlight=False)
         raise typer.Exit(EXIT_FAILED)
 

@@ -18,6 +18,15 @@ bytes no longer match the ``sha256`` recorded in its entry is refused
 ("changed since the manifest was written"); entries without ``sha256`` (older
 manifests) are read unchecked. :func:`~roadsurface.data.runs.read_run` makes
 the same check when the file lies in a folder whose manifest lists it.
+
+Folders on fsspec URLs
+----------------------
+A folder is a local path or an fsspec URL (``s3://bucket/runs``,
+``memory://runs``, ``file:///data/runs``; :func:`~roadsurface._io.is_url`).
+:func:`_location` is the one place that turns it into what the code reads and
+writes: a :class:`~pathlib.Path`, or a :class:`~roadsurface._io.FsPath` on the
+URL's file system (:func:`~roadsurface._io.url_fs`). The manifest is written
+atomically on both (:func:`~roadsurface._io.write_bytes_url`).
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from .._io import write_json
+from .._io import FsPath, is_url, write_bytes_url, write_json
 from .run_metadata import (
     FORMAT_VERSION,
     RunFormatError,
@@ -43,7 +52,18 @@ _FILE_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*\.parquet$")
 _SHA256_RE = re.compile(r"^[0-9a-fA-F]{64}$")
 
 
-def _check_entry(e: Any, k: int, where: Path) -> dict[str, Any]:
+def _location(folder: str | Path) -> Path | FsPath:
+    """Where ``folder`` is: a local :class:`~pathlib.Path`, or an :class:`~roadsurface._io.FsPath` for a URL.
+
+    A URL with an unknown protocol or a missing file system package raises
+    :class:`~roadsurface._io.UrlError` naming it.
+    """
+    if is_url(folder):
+        return FsPath.from_url(str(folder))
+    return Path(folder)
+
+
+def _check_entry(e: Any, k: int, where: object) -> dict[str, Any]:
     """Manifest entry number ``k`` (1-based), checked; errors name the manifest, entry, key and value."""
     pre = f"{where}: entry {k}"
     if not isinstance(e, dict):
@@ -70,7 +90,7 @@ def _check_entry(e: Any, k: int, where: Path) -> dict[str, Any]:
     return e
 
 
-def _load_manifest(folder: Path) -> list[dict[str, Any]] | None:
+def _load_manifest(folder: Path | FsPath) -> list[dict[str, Any]] | None:
     """The checked entries of ``folder``'s manifest; None when it has none."""
     path = folder / MANIFEST_NAME
     if not path.exists():
@@ -113,17 +133,19 @@ def read_manifest(folder: str | Path) -> list[dict[str, Any]]:
     the value for a manifest that is not JSON, not an object with a ``runs``
     list, from a newer format version, or has an entry that is not an object,
     lacks ``file``, names a path outside the folder, or repeats a file or run id.
+    ``folder`` may be an fsspec URL (``memory://runs``, ``s3://bucket/runs``).
     """
-    return list(_load_manifest(Path(folder)) or [])
+    return list(_load_manifest(_location(folder)) or [])
 
 
-def _write_manifest(folder: Path, entries: list[dict[str, Any]]) -> None:
+def _write_manifest(folder: Path | FsPath, entries: list[dict[str, Any]]) -> None:
+    """Write ``folder``'s manifest atomically (entries sorted by run id; the same bytes on a path or a URL)."""
     entries = sorted(entries, key=lambda e: (str(e.get("run_id", "")), str(e["file"])))
-    write_json(
-        folder / MANIFEST_NAME,
-        {"format_version": FORMAT_VERSION, "software_version": __version__, "runs": entries},
-        force=True,
-    )
+    doc = {"format_version": FORMAT_VERSION, "software_version": __version__, "runs": entries}
+    if isinstance(folder, FsPath):
+        write_bytes_url(folder / MANIFEST_NAME, (json.dumps(doc, indent=2, sort_keys=False) + "\n").encode("utf-8"))
+    else:
+        write_json(folder / MANIFEST_NAME, doc, force=True)
 
 
 _CHECKSUMS: dict[tuple[str, int, int, int], dict[str, str]] = {}

@@ -32,7 +32,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .._io import atomic_path
+from .._io import FsPath, atomic_path, write_bytes_url
 from .channels import CHANNEL_NAMES, to_si
 from .manifest import MANIFEST_NAME, _listed_sha256
 from .run_metadata import FORMAT_VERSION, RunFormatError, RunMetadata, _flat
@@ -194,6 +194,16 @@ def _write_run(run: Run, path: str | Path, force: bool) -> tuple[Path, str]:
     return Path(path), hashlib.sha256(data).hexdigest()
 
 
+def _write_run_url(run: Run, dest: FsPath) -> str:
+    """Write ``run`` to ``dest`` on an fsspec URL atomically, replacing it; the SHA-256 of the bytes.
+
+    The bytes are those of :func:`_write_run` (the same file on a path or a URL).
+    """
+    data = _run_bytes(run)
+    write_bytes_url(dest, data)
+    return hashlib.sha256(data).hexdigest()
+
+
 def write_run(run: Run, path: str | Path, force: bool = False) -> Path:
     """Write one run to a Parquet file atomically.
 
@@ -219,7 +229,7 @@ def write_run(run: Run, path: str | Path, force: bool = False) -> Path:
     return _write_run(run, path, force)[0]
 
 
-def _metadata_from_schema(schema: pa.Schema, p: Path) -> RunMetadata:
+def _metadata_from_schema(schema: pa.Schema, p: Path | FsPath) -> RunMetadata:
     raw = (schema.metadata or {}).get(METADATA_KEY)
     if raw is None:
         raise RunFormatError(f"{p}: Parquet file has no roadsurface metadata")
@@ -244,7 +254,7 @@ def read_run_metadata(path: str | Path) -> RunMetadata:
     return _metadata_from_schema(schema, p)
 
 
-def _read_bytes(p: Path) -> bytes:
+def _read_bytes(p: Path | FsPath) -> bytes:
     try:
         return p.read_bytes()
     except FileNotFoundError:
@@ -253,7 +263,7 @@ def _read_bytes(p: Path) -> bytes:
         raise RunFormatError(f"{p}: is a folder, not a run file") from None
 
 
-def _check_sha256(data: bytes, p: Path, expected: str) -> str:
+def _check_sha256(data: bytes, p: Path | FsPath, expected: str) -> str:
     actual = hashlib.sha256(data).hexdigest()
     if actual != expected.lower():
         raise RunFormatError(
@@ -264,7 +274,7 @@ def _check_sha256(data: bytes, p: Path, expected: str) -> str:
     return actual
 
 
-def _parse_run(data: bytes, p: Path) -> Run:
+def _parse_run(data: bytes, p: Path | FsPath) -> Run:
     """A run from the bytes of its Parquet file ``p`` (errors name ``p``)."""
     try:
         pf = pq.ParquetFile(pa.BufferReader(data))
@@ -282,7 +292,7 @@ def _parse_run(data: bytes, p: Path) -> Run:
         raise RunFormatError(f"{p}: {exc}") from None
 
 
-def _read_run_file(p: Path, sha256: str | None) -> Run:
+def _read_run_file(p: Path | FsPath, sha256: str | None) -> Run:
     """Read ``p`` once; check its bytes against ``sha256`` when given."""
     data = _read_bytes(p)
     if sha256 is not None:

@@ -79,6 +79,7 @@ from .maneuvers import PATH_STEP_M, ManeuverPlan, plan_maneuver
 from .noise import SensorNoise
 from .road import Ground, Patch, Profile, Road, RoadBatch
 from .sampling import TriangleDecimator
+from .scheduling import plan_batches
 from .sensors import SENSOR_MODELS, ProductionSensors, apply_sensors, draw_errors
 from .tyre import (
     TyreParams,
@@ -325,6 +326,8 @@ def simulate_plans(
     dec = TriangleDecimator(n, n_out, len(_FILTERED), steps_per_sample)
     instant = np.zeros((n, n_out, len(_INSTANT)))
     buf = np.zeros((n, len(_FILTERED)))
+    fill_layout = (np.array([b.start for b in (_OMEGA, _WHEEL_TORQUE, *(block for block, _ in _TYRE_BLOCKS))]),
+                   np.array([*(_COL[col] for col, _ in _STATE_COLUMNS), _COL["My_SW"], _COL["engine_speed"]]))
     alive = np.ones(n, dtype=bool)
     failures: dict[int, str] = {}
     mu_w, lam_mu0, lam_k, c4_w = table.at(wheel_ground(0.0))
@@ -405,8 +408,7 @@ def simulate_plans(
         # ---- physics ----
         out = step(model, s, lam, s.throttle, s.brake_pedal, dt, lambda_k=lam_k, grade=grade, bank=bank)
         odometer += np.hypot(s.vx, s.vy) * dt
-        _fill(buf, s, out)
-        dec.add(i, buf)
+        _fill(buf, s, out, dec, i, fill_layout)
 
         # ---- health check ----
         if rr == 0 or i == n_steps - 1:
@@ -483,35 +485,35 @@ def _slip_speed(geo: Geometry, s: VehicleState, out: StepOutput) -> FloatArray:
     return np.abs(v_cx) * np.sqrt(out.kappa * out.kappa + tan_alpha * tan_alpha)
 
 
-def _fill(buf: FloatArray, s: VehicleState, out: StepOutput) -> None:
-    """Write one step's outputs into the row buffer in :data:`_FILTERED` order."""
-    c = _COL
-    for w_i, w in enumerate(WHEELS):
-        buf[:, c[f"AVy_{w}"]] = s.omega[:, w_i]
-        buf[:, c[f"My_WC_{w}"]] = out.wheel_torque[:, w_i]
-        buf[:, c[f"kappa_{w}"]] = out.kappa[:, w_i]
-        buf[:, c[f"alpha_{w}"]] = out.alpha[:, w_i]
-        buf[:, c[f"Fx_{w}"]] = out.fx[:, w_i]
-        buf[:, c[f"Fy_{w}"]] = out.fy[:, w_i]
-        buf[:, c[f"Fz_{w}"]] = out.fz[:, w_i]
-        buf[:, c[f"Mz_{w}"]] = out.mz[:, w_i]
-    buf[:, c["AVz"]] = s.yaw_rate
-    buf[:, c["Ax_SM"]] = s.ax
-    buf[:, c["Ay_SM"]] = s.ay
-    buf[:, c["My_SW"]] = out.steer_torque
-    buf[:, c["Steer_SW"]] = s.steer_sw
-    buf[:, c["Vx_SM"]] = s.vx
-    buf[:, c["Vy_SM"]] = s.vy
-    buf[:, c["x"]] = s.x
-    buf[:, c["y"]] = s.y
-    buf[:, c["heading"]] = s.heading
-    buf[:, c["throttle"]] = s.throttle
-    buf[:, c["brake"]] = s.brake_pedal
-    buf[:, c["roll"]] = s.roll
-    buf[:, c["pitch"]] = s.pitch
-    buf[:, c["engine_speed"]] = out.engine_speed
-    buf[:, c["delta_L1"]] = out.road_wheel_angle[:, 0]
-    buf[:, c["delta_R1"]] = out.road_wheel_angle[:, 1]
+def _wheel_block(quantity: str) -> slice:
+    """The four columns ``{quantity}_{wheel}`` of :data:`_FILTERED` (adjacent, in :data:`WHEELS` order)."""
+    first = _COL[f"{quantity}_{WHEELS[0]}"]
+    assert all(_COL[f"{quantity}_{w}"] == first + k for k, w in enumerate(WHEELS))
+    return slice(first, first + len(WHEELS))
+
+
+_OMEGA, _WHEEL_TORQUE = _wheel_block("AVy"), _wheel_block("My_WC")
+_TYRE_BLOCKS = tuple((_wheel_block(q), q) for q in ("kappa", "alpha", "Fx", "Fy", "Fz", "Mz"))
+_STATE_COLUMNS = (("AVz", "yaw_rate"), ("Ax_SM", "ax"), ("Ay_SM", "ay"), ("Steer_SW", "steer_sw"), ("Vx_SM", "vx"),
+                  ("Vy_SM", "vy"), ("x", "x"), ("y", "y"), ("heading", "heading"), ("throttle", "throttle"),
+                  ("brake", "brake_pedal"), ("roll", "roll"), ("pitch", "pitch"))
+_DELTA = slice(_COL["delta_L1"], _COL["delta_R1"] + 1)
+assert _DELTA.stop - _DELTA.start == 2
+
+
+def _fill(buf: FloatArray, s: VehicleState, out: StepOutput, dec: TriangleDecimator, i_step: int,
+          layout: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]) -> None:
+    """Write step ``i_step``'s outputs into the row buffer in :data:`_FILTERED` order and add them to ``dec``.
+
+    ``layout`` = (first column of each four-wheel block: omega, wheel torque, then :data:`_TYRE_BLOCKS`;
+    column of each per-run quantity: :data:`_STATE_COLUMNS`, then ``My_SW`` and ``engine_speed``), see
+    :func:`simulate_plans`; one compiled pass (:meth:`~.sampling.TriangleDecimator.add_columns`).
+    """
+    c = np.ascontiguousarray  # (no copy: the step's arrays are contiguous float arrays)
+    blocks = (c(s.omega), c(out.wheel_torque), *[c(getattr(out, q.lower())) for _, q in _TYRE_BLOCKS])
+    columns = (*[c(getattr(s, attr)) for _, attr in _STATE_COLUMNS], c(out.steer_torque), c(out.engine_speed))
+    block_cols, column_cols = layout
+    dec.add_columns(i_step, buf, blocks, block_cols, columns, column_cols, c(out.road_wheel_angle), _DELTA.start)
 
 
 # ----------------------------------------------------------------------------- runs
@@ -827,9 +829,14 @@ class _ProgressBar:
             self.progress.stop()
 
 
-def _worker(args: tuple[list[Scenario], VehicleParams | None, SensorNoise | None, dict[str, Any]]) -> SimulationResult:
-    scenarios, vehicle, noise, friction = args
-    return simulate_scenarios(scenarios, vehicle=vehicle, noise=noise, **friction)
+def _worker(args: tuple[list[list[Scenario]], VehicleParams | None, SensorNoise | None, dict[str, Any]]
+            ) -> SimulationResult:
+    """One process's share: its batches one after the other (:func:`~.scheduling.plan_batches`)."""
+    batches, vehicle, noise, friction = args
+    t0 = _time.perf_counter()
+    parts = [simulate_scenarios(b, vehicle=vehicle, noise=noise, **friction) for b in batches]
+    return SimulationResult([r for p in parts for r in p.runs], {k: v for p in parts for k, v in p.failures.items()},
+                            _time.perf_counter() - t0, sum(p.simulated_time_s for p in parts))
 
 
 def simulate_catalog(
@@ -850,8 +857,10 @@ def simulate_catalog(
     catalog : Catalog
         The scenarios (e.g. ``Catalog.thesis()``).
     jobs : int
-        Worker processes; runs are dealt out in order of duration so each worker
-        gets a similar load. 1 runs in this process.
+        Worker processes; 1 runs in this process. The runs are cut into
+        batches and dealt to the processes by :func:`~.scheduling.plan_batches`
+        (longest first, the longest run's batch as small as balance needs);
+        the plan changes the wall time only, never a run.
     progress : bool
         Show a Rich progress bar.
     noise : SensorNoise or bool, optional
@@ -881,33 +890,35 @@ def simulate_catalog(
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     t0 = _time.perf_counter()
     jobs = min(jobs, max(1, len(scenarios)), os.cpu_count() or 1)
+    dur = [(sc.duration_s if sc.duration_s is not None else scenario_plan(sc).duration_s) for sc in scenarios]
+    plan = [[[scenarios[i] for i in b] for b in proc] for proc in plan_batches(dur, jobs) if proc]
     bar = _ProgressBar() if progress else None
+    results: list[SimulationResult] = []
     if jobs == 1:
-        if bar is not None:
+        batches = plan[0] if plan else []
+        if bar is None:
+            results = [simulate_scenarios(b, vehicle=vehicle, noise=nz, **friction) for b in batches]
+        else:
             with bar as prog:
                 task = prog.add_task(f"simulating {len(scenarios)} runs", total=1.0)
-                res = simulate_scenarios(scenarios, vehicle=vehicle, noise=nz,
-                                         progress=lambda f: prog.update(task, completed=f), **friction)
-        else:
-            res = simulate_scenarios(scenarios, vehicle=vehicle, noise=nz, **friction)
-        res.wall_time_s = _time.perf_counter() - t0
-        return res
-    dur = [(sc.duration_s if sc.duration_s is not None else scenario_plan(sc).duration_s) for sc in scenarios]
-    order = np.argsort(dur)[::-1]
-    groups: list[list[Scenario]] = [[] for _ in range(jobs)]
-    for pos, idx in enumerate(order):
-        groups[pos % jobs].append(scenarios[int(idx)])
-    results: list[SimulationResult] = []
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_worker, (g, vehicle, nz, friction)) for g in groups if g]
-        if bar is not None:
-            with bar as prog:
-                task = prog.add_task(f"simulating {len(scenarios)} runs on {jobs} processes", total=len(futures))
-                for f in futures:
-                    results.append(f.result())
-                    prog.advance(task)
-        else:
-            results = [f.result() for f in futures]
+                done = 0
+                for b in batches:
+                    share, before = len(b) / len(scenarios), done / len(scenarios)
+                    results.append(simulate_scenarios(
+                        b, vehicle=vehicle, noise=nz, **friction,
+                        progress=_scaled(lambda f: prog.update(task, completed=f), before, share)))
+                    done += len(b)
+    else:
+        with ProcessPoolExecutor(max_workers=len(plan)) as pool:
+            futures = [pool.submit(_worker, (proc, vehicle, nz, friction)) for proc in plan]
+            if bar is not None:
+                with bar as prog:
+                    task = prog.add_task(f"simulating {len(scenarios)} runs on {jobs} processes", total=len(futures))
+                    for f in futures:
+                        results.append(f.result())
+                        prog.advance(task)
+            else:
+                results = [f.result() for f in futures]
     by_id = {r.run_id: r for res in results for r in res.runs}
     failures = {k: v for res in results for k, v in res.failures.items()}
     runs = [by_id[sc.run_id] for sc in scenarios if sc.run_id in by_id]

@@ -30,6 +30,29 @@
   Kiencke & Nielsen 2005), and the deceleration the car reaches
   tells the controller which road it is on (the deceleration-dependent slip
   thresholds of production ABS; Bosch Automotive Handbook 2014).
+  On top of them a per-wheel peak search (:func:`abs_control`; a
+  perturb-and-observe hill climb of the slip threshold, our own design: real
+  ABS does not know the peak slip either, and its constants are tuned here,
+  not taken from a publication): while a wheel
+  hovers at its threshold (the slow-build band is then the
+  :data:`ABS_SEARCH_NEAR_FRACTION` just below it, fast build up to it) the
+  threshold moves at a relative rate (:data:`ABS_SEARCH_UP_PER_S` up,
+  :data:`ABS_SEARCH_DOWN_PER_S` down), and the pressure the wheel holds, its
+  braking torque, tells whether the force still grows: the search turns round
+  where ``d ln P / d ln s`` (low-passed pressure rate over the threshold's
+  relative rate) falls below :data:`ABS_SEARCH_MIN_GAIN`, near the peak or
+  past it. It runs only on wheels the ABS modulates, from the estimated
+  speed and the wheel's pressure, while the car brakes straight
+  (``|a_y| <`` :data:`ABS_SEARCH_MAX_AY_M_S2`) and the measured deceleration
+  exceeds :data:`ABS_SEARCH_MIN_DECEL_M_S2` (on ice and snow the peak slip is
+  a few %, where the thresholds already are), and never beyond
+  :data:`ABS_SLIP_MAX`. A wheel the ABS lets go for a moment (its pressure back
+  at the demand, or held by the EBD) keeps its allowance while the car brakes
+  straight, so its threshold does not fall back and dump it. Straight-line
+  braking from 20 m/s, mean over 1-2 s: 0.913-1.012 of mu g on mu 0.1/0.5/0.9
+  and every library surface, each of the four cars, dry cobblestones
+  (Burckhardt's peak at slip 0.3-0.4) 0.913-0.953 (0.48-0.59 before the search;
+  command and table: docs/simulator.md, validation).
 * Traction control (on by default, for the same reason): an engine-torque
   factor in [0, 1] from a PI controller of the larger driven-wheel slip
   toward the middle of ``(tcs_slip_resume, tcs_slip_limit)`` (:func:`tcs_factor`).
@@ -63,6 +86,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from . import _control_kernels as _ck
 from ._fast import clip
 from .vehicle import Brakes
 
@@ -140,31 +164,119 @@ def abs_pressures(
     ``release`` and ``reapply`` default to the file's fixed thresholds
     (:func:`abs_thresholds` gives the deceleration-dependent ones).
     """
-    normal = follow_pressure(brakes, current, demand, dt)
-    if not brakes.abs_enabled:
-        return normal, np.zeros_like(current)
     rel = brakes.abs_release_slip if release is None else release
     rea = brakes.abs_reapply_slip if reapply is None else reapply
-    fast = speed > brakes.abs_min_speed_m_s
-    dump = fast & (slip < -rel)
-    engaged = fast & ((active > 0.5) | dump)
-    if not engaged.any():
-        return normal, np.zeros_like(current)
-    build = slip > -rea
-    modulated = np.where(
-        dump,
-        current - brakes.abs_dump_rate_MPa_s * dt,
-        current + np.where(build, brakes.abs_apply_rate_MPa_s, ABS_PROBE_FRACTION * brakes.abs_apply_rate_MPa_s) * dt,
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (demand, current, active, slip, speed,
+                                                                               rel, rea)))
+    d, cur, act, sl, sp, rl, ra = (np.ascontiguousarray(x).reshape(-1) for x in arrays)
+    pressure, now_active = np.empty(d.shape), np.empty(d.shape)
+    _ck.abs_pressures_flat(_abs_constants(brakes, dt), d, cur, act, sl, sp, rl, ra, dt, pressure, now_active)
+    return pressure.reshape(arrays[0].shape), now_active.reshape(arrays[0].shape)
+
+
+def _abs_constants(brakes: Brakes, dt: float) -> FloatArray:
+    """The constants of :func:`~._control_kernels._abs_pressure` (the hydraulic lag of :func:`follow_pressure`)."""
+    return np.array([follow_factor(brakes, dt), 1.0 if brakes.abs_enabled else 0.0, brakes.abs_min_speed_m_s,
+                     brakes.abs_dump_rate_MPa_s, brakes.abs_apply_rate_MPa_s, ABS_PROBE_FRACTION])
+
+
+def _wheel_columns(x: FloatArray | float, n: int) -> FloatArray:
+    """A threshold as a contiguous float array (n, 1) or (n, 4) (the kernels broadcast a single column)."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 2 and a.shape[0] == n and a.shape[1] in (1, 4) and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, (n, 4)))
+
+
+def _wheels(x: FloatArray | float, n: int) -> FloatArray:
+    """A float or an array broadcastable to (n, 4) as a contiguous (n, 4) float array (no copy if it is one)."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape == (n, 4) and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, (n, 4)))
+
+
+def abs_control(
+    brakes: Brakes,
+    demand: FloatArray,
+    current: FloatArray,
+    active: FloatArray,
+    slip: FloatArray,
+    speed: FloatArray,
+    dt: float,
+    release: FloatArray,
+    reapply: FloatArray,
+    search: tuple[FloatArray, FloatArray, FloatArray],
+    deceleration: FloatArray,
+    lateral_acceleration: FloatArray,
+) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray]]:
+    """One step of the ABS with its peak search (module docstring): pressures, flags and the new search state.
+
+    Parameters
+    ----------
+    demand, current, active, slip, speed, dt
+        As :func:`abs_pressures` (``(n, 4)``; ``slip`` from the estimated speed).
+    release, reapply : array (n, 1) or (n, 4)
+        The deceleration-dependent thresholds (:func:`abs_thresholds`, the ESC's
+        front-wheel limit included): the search adds its allowance to both.
+    search : (allowance, trend, direction), arrays (n, 4)
+        The peak search's state (:class:`~.dynamics.VehicleState` fields
+        ``abs_slip_allowance``, ``abs_pressure_trend``, ``abs_search_direction``):
+        the extra release slip, the low-passed rate of the wheel's pressure
+        (MPa/s) and the direction (+1 more slip, -1 less).
+    deceleration : array (n,)
+        The max-hold of the measured deceleration (m/s^2, as :func:`abs_thresholds`):
+        below :data:`ABS_SEARCH_MIN_DECEL_M_S2` (ice, snow, wet cobblestones) the
+        search stays off.
+    lateral_acceleration : array (n,)
+        Measured ``a_y`` (m/s^2): beyond :data:`ABS_SEARCH_MAX_AY_M_S2` the
+        search stops and its allowance is withdrawn (cornering).
+
+    Returns
+    -------
+    pressure, active : arrays (n, 4)
+        As :func:`abs_pressures`.
+    search : tuple of arrays (n, 4)
+        The state after this step; idle wheels hold (0, 0, +1), except that a wheel the ABS lets go for a
+        moment keeps its allowance while the car brakes straight.
+    """
+    if not (brakes.abs_enabled and ABS_SEARCH_ENABLED):
+        p, a = abs_pressures(brakes, demand, current, active, slip, speed, dt, release, reapply)
+        return p, a, search
+    n = np.shape(demand)[0]
+    demand_, current_, active_, slip_, speed_ = (_wheels(x, n) for x in (demand, current, active, slip, speed))
+    allowance, trend, direction = (_wheels(x, n) for x in search)
+    pressure, now_active = np.empty((n, 4)), np.empty((n, 4))
+    new_search = (np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4)))
+    searched = _ck.abs_control_2d(
+        _abs_constants(brakes, dt),
+        np.array([ABS_SEARCH_MAX_AY_M_S2, ABS_SEARCH_MIN_DECEL_M_S2, ABS_SLIP_MAX, ABS_SEARCH_NEAR_FRACTION,
+                  ABS_SEARCH_UP_PER_S, ABS_SEARCH_DOWN_PER_S, ABS_SEARCH_TREND_TIME_S, ABS_SEARCH_MIN_GAIN,
+                  ABS_SEARCH_MIN_PRESSURE_MPA]),
+        demand_, current_, active_, slip_, speed_, _wheel_columns(release, n), _wheel_columns(reapply, n),
+        allowance, trend, direction, _runs(deceleration, n), _runs(lateral_acceleration, n), dt,
+        pressure, now_active, *new_search,
     )
-    modulated = np.maximum(np.minimum(modulated, demand), 0.0)
-    still = engaged & (modulated < demand - 1e-6)
-    return np.where(engaged, modulated, normal), still.astype(np.float64)
+    # idle (no wheel engaged, none was active, no allowance): the state is already (0, 0, +1)
+    return pressure, now_active, new_search if searched else search
+
+
+def _runs(x: FloatArray | float, n: int) -> FloatArray:
+    """A float or an (n,) array as a contiguous (n,) float array (no copy if it is one)."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape == (n,) and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, (n,)))
 
 
 def follow_pressure(brakes: Brakes, current: FloatArray, target: FloatArray, dt: float) -> FloatArray:
     """First-order hydraulic lag toward ``target`` (exact discretisation)."""
-    a = 1.0 - np.exp(-dt / brakes.pressure_time_constant_s)
-    return current + a * (target - current)
+    return current + follow_factor(brakes, dt) * (target - current)
+
+
+def follow_factor(brakes: Brakes, dt: float) -> float:
+    """``1 - exp(-dt / tau)`` of the hydraulic lag over a step ``dt`` (:func:`follow_pressure`)."""
+    return float(1.0 - np.exp(-dt / brakes.pressure_time_constant_s))
 
 
 def torque_capacity(brakes: Brakes, pressure: FloatArray) -> FloatArray:
@@ -181,6 +293,29 @@ ABS_PROBE_FRACTION = 0.1
 (the stepped pressure build-up of production ABS, Bosch Automotive Handbook 2014: the wheel keeps probing
 toward the friction peak instead of resting below it)."""
 
+ABS_SEARCH_ENABLED = True
+"""Switch of the peak search (off: the thresholds of :func:`abs_thresholds` alone, the controller before 2.1)."""
+ABS_SLIP_MAX = 0.45
+"""Upper bound of the release slip the peak search may reach (dry cobblestones peak at 0.3-0.4, Burckhardt)."""
+ABS_SEARCH_UP_PER_S = 2.0
+"""Relative rate (1/s, d ln(release)/dt) at which the search raises the release slip."""
+ABS_SEARCH_DOWN_PER_S = 3.0
+"""Relative rate (1/s) at which it lowers the release slip."""
+ABS_SEARCH_TREND_TIME_S = 0.05
+"""Time constant (s) of the low-pass of the wheel pressure's rate (averages the dump/build steps)."""
+ABS_SEARCH_MIN_GAIN = 0.15
+"""The search turns round where the braking force (the hovering wheel's pressure) grows by less than this
+fraction of the relative slip increase (d ln P / d ln s < 0.15: near the peak, or past it; dry cobblestones'
+flat peak, Burckhardt's curve with the tyre's Magic Formula fit, has gain 0.15 near slip 0.24, 0.98 of its peak, at 15 m/s)."""
+ABS_SEARCH_MIN_PRESSURE_MPA = 0.2
+"""Floor of the pressure in the search's gain test (MPa)."""
+ABS_SEARCH_NEAR_FRACTION = 0.15
+"""A wheel within this fraction below its release slip is at its threshold (the search moves only then)."""
+ABS_SEARCH_MAX_AY_M_S2 = 2.0
+"""Above this lateral acceleration the search stops and withdraws its allowance (cornering needs side force)."""
+ABS_SEARCH_MIN_DECEL_M_S2 = 2.0
+"""Below this deceleration (max-hold, m/s^2) the search stays off: on ice and snow the peak is at a few % slip."""
+
 TCS_KI = 40.0  # 1/s per unit slip, integral gain of the traction control
 TCS_KP = 1.5  # per unit slip, proportional gain (damps the wheel-spin loop)
 
@@ -196,17 +331,30 @@ def tcs_factor(brakes: Brakes, integral: FloatArray, driven_slip_max: FloatArray
     ``factor = I + KP (s_target - s)`` with the integral state ``I`` of
     :func:`tcs_integral`; 1 (no intervention) when traction control is off.
     """
-    if not brakes.tcs_enabled:
-        return np.ones_like(integral)
-    return clip(integral + TCS_KP * (tcs_target(brakes) - driven_slip_max), 0.0, 1.0)
+    factor, _ = _tcs(brakes, integral, driven_slip_max, 0.0)
+    return factor
 
 
 def tcs_integral(brakes: Brakes, integral: FloatArray, driven_slip_max: FloatArray, dt: float) -> FloatArray:
     """Integral state after one step: ``dI/dt = KI (s_target - s)``, limited to -5 /s and +2 /s, I in [0, 1]."""
-    if not brakes.tcs_enabled:
-        return np.ones_like(integral)
-    rate = clip(TCS_KI * (tcs_target(brakes) - driven_slip_max), -5.0, 2.0)
-    return clip(integral + dt * rate, 0.0, 1.0)
+    _, new_integral = _tcs(brakes, integral, driven_slip_max, dt)
+    return new_integral
+
+
+def tcs_constants(brakes: Brakes) -> FloatArray:
+    """The constants of the traction-control kernels (``_control_kernels._tcs_factor``; built on each call, so
+    a change of :data:`TCS_KP` or :data:`TCS_KI` takes effect)."""
+    return np.array([1.0 if brakes.tcs_enabled else 0.0, tcs_target(brakes), TCS_KP, TCS_KI, brakes.tcs_slip_limit])
+
+
+def _tcs(brakes: Brakes, integral: FloatArray, driven_slip_max: FloatArray, dt: float
+         ) -> tuple[FloatArray, FloatArray]:
+    """(:func:`tcs_factor`, :func:`tcs_integral`) of the broadcast shape, from ``_control_kernels.tcs_flat``."""
+    i_a, s_a = np.broadcast_arrays(np.asarray(integral, dtype=np.float64), np.asarray(driven_slip_max, dtype=np.float64))
+    factor, new_integral = np.empty(i_a.shape), np.empty(i_a.shape)
+    _ck.tcs_flat(tcs_constants(brakes), np.ascontiguousarray(i_a).reshape(-1), np.ascontiguousarray(s_a).reshape(-1),
+                 dt, factor.reshape(-1), new_integral.reshape(-1))
+    return factor, new_integral
 
 
 
@@ -244,28 +392,20 @@ def estimate_speed(
         This also pulls a drifted estimate back once the ABS has released
         every wheel.
     """
-    tol = brakes.speed_estimate_accel_tolerance_m_s2
-    fastest = wheel_speeds.max(axis=1)
-    predicted = previous + dt * ax
-    all_free = unbraked.all(axis=1)
-    if undriven.stop > undriven.start:
-        select = np.where(braking, fastest, wheel_speeds[:, undriven].max(axis=1))
-        trusted = np.where(braking, all_free, unbraked[:, undriven].all(axis=1))
-        down = np.where(trusted, PLAUSIBLE_FREE, tol)
-        up = np.where(trusted, PLAUSIBLE_FREE, PLAUSIBLE_RISE)
-    else:
-        # driving: the slowest wheel without brake pressure (a wheel the ESC brakes under-reads); when the
-        # wheels agree (spread below AGREE_FRACTION of the speed) none is spinning, so they are trusted
-        some_free = unbraked.any(axis=1)
-        candidates = np.where(unbraked, wheel_speeds, np.inf)
-        slowest = candidates.min(axis=1)
-        driving = ~braking & some_free
-        agree = (fastest - slowest) < AGREE_FRACTION * np.abs(previous) + AGREE_MIN_M_S
-        select = np.where(driving, slowest, fastest)
-        trusted = np.where(driving, agree, all_free)
-        down = np.where(trusted | driving, PLAUSIBLE_FREE, tol)
-        up = np.where(trusted, PLAUSIBLE_FREE, np.where(driving, tol, PLAUSIBLE_RISE))
-    return clip(select, predicted - dt * down, predicted + dt * up)
+    n = len(previous)
+    out = np.empty(n)
+    _ck.estimate_speed_rows(
+        estimate_constants(brakes), _runs(previous, n), _wheels(wheel_speeds, n), _runs(ax, n),
+        np.ascontiguousarray(np.broadcast_to(braking, (n,)), dtype=np.bool_), undriven.start or 0,
+        undriven.stop or 0, np.ascontiguousarray(np.broadcast_to(unbraked, (n, 4)), dtype=np.bool_), dt, out,
+    )
+    return out
+
+
+def estimate_constants(brakes: Brakes) -> FloatArray:
+    """The constants of :func:`estimate_speed`'s kernel (:func:`~._control_kernels.wheel_slips` adds two)."""
+    return np.array([brakes.speed_estimate_accel_tolerance_m_s2, PLAUSIBLE_FREE, PLAUSIBLE_RISE, AGREE_FRACTION,
+                     AGREE_MIN_M_S])
 
 
 AGREE_FRACTION = 0.02

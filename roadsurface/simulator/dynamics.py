@@ -98,13 +98,16 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
+from . import _control_kernels, _kernels
 from . import brakes as brk
 from . import esc as esc_law
 from . import powertrain as ptr
-from ._fast import clip
-from .steering import kingpin_moments, road_wheel_angles, steering_wheel_torque
+from .steering import friction_sign, road_wheel_angles, steering_constants
 from .tyre import (
+    _ZERO,
+    ROLLING_SIGN_SPEED_M_S,
     TyreParams,
+    _rolling_resistance_flat,
     cornering_stiffness,
     effective_rolling_radius,
     longitudinal_stiffness,
@@ -301,6 +304,9 @@ class VehicleState:
     deflection_lat: FloatArray  # (n, 4) v (m)
     brake_pressure: FloatArray  # (n, 4) wheel-cylinder pressure (MPa)
     abs_active: FloatArray  # (n, 4) 1 while the ABS modulates that wheel, else 0
+    abs_slip_allowance: FloatArray  # (n, 4) ABS peak search: release slip added to the thresholds (brakes.abs_control)
+    abs_pressure_trend: FloatArray  # (n, 4) ABS peak search: low-passed rate of the wheel pressure (MPa/s)
+    abs_search_direction: FloatArray  # (n, 4) ABS peak search: +1 toward more slip, -1 toward less
     gear: IntArray  # engaged gear, 1-based
     time_since_shift: FloatArray  # s
     tcs_factor: FloatArray  # integral state of the traction control's engine-torque factor, in [0, 1]
@@ -325,8 +331,11 @@ class VehicleState:
         z = np.zeros(n)
         kw: dict[str, np.ndarray] = {}
         for f in fields(cls):
-            if f.name in ("omega", "deflection_long", "deflection_lat", "brake_pressure", "abs_active", "regen_demand"):
+            if f.name in ("omega", "deflection_long", "deflection_lat", "brake_pressure", "abs_active", "regen_demand",
+                          "abs_slip_allowance", "abs_pressure_trend"):
                 kw[f.name] = np.zeros((n, 4))
+            elif f.name == "abs_search_direction":
+                kw[f.name] = np.ones((n, 4))
             elif f.name == "gear":
                 kw[f.name] = np.ones(n, dtype=np.int64)
             elif f.name == "tcs_factor":
@@ -399,13 +408,11 @@ def normal_loads(
     """
     g_x, g_y, g_n = gravity
     states = np.stack([s.roll, s.roll_rate, s.ay - g_y, s.pitch, s.pitch_rate, s.ax - g_x], axis=1)
-    if isinstance(g_n, float) and g_n == G:
-        static: FloatArray = geo.fz_static  # flat road: the static loads themselves
-    else:
-        static = geo.fz_static[None, :] * (np.asarray(g_n) / G).reshape(-1, 1)
-    # elementwise products and sums (not a BLAS product: its rounding may depend on the batch size)
-    fz = static + (states[:, :, None] * geo.load_transfer[None, :, :]).sum(axis=1)
-    return np.maximum(fz, 0.0)
+    n = states.shape[0]
+    fz = np.empty((n, 4))
+    # the static loads scaled by g_n / g (none on a flat road); products summed in row order (_kernels)
+    _kernels.normal_loads_2d(geo.fz_static, _load_scale(g_n, n), states, geo.load_transfer, fz)
+    return fz
 
 
 def contact_velocities(
@@ -416,10 +423,12 @@ def contact_velocities(
 
     ``cos_sin`` = ``(cos(delta), sin(delta))`` if already computed.
     """
-    vxw = s.vx[:, None] - s.yaw_rate[:, None] * geo.y[None, :]
-    vyw = s.vy[:, None] + s.yaw_rate[:, None] * geo.x[None, :]
     c, sn = (np.cos(delta), np.sin(delta)) if cos_sin is None else cos_sin
-    return vxw * c + vyw * sn, -vxw * sn + vyw * c
+    shape = np.broadcast_shapes(np.shape(c), (len(s.vx), 4))
+    v_cx, v_cy = np.empty(shape), np.empty(shape)
+    _kernels.contact_velocities_2d(s.vx, s.vy, s.yaw_rate, geo.x, geo.y, _per_wheel(c, shape[0]),
+                                   _per_wheel(sn, shape[0]), v_cx, v_cy)
+    return v_cx, v_cy
 
 
 def road_gravity(
@@ -448,8 +457,82 @@ def road_gravity(
 
 def low_speed_blend(speed: FloatArray, threshold: float) -> FloatArray:
     """1 at standstill falling to 0 at ``threshold`` (half-cosine), as MF-Tyre's low-speed damping."""
-    u = clip(np.abs(speed) / threshold, 0.0, 1.0)
-    return 0.5 * (1.0 + np.cos(math.pi * u))
+    v = np.asarray(speed, dtype=np.float64)
+    out = np.empty(v.shape)
+    _kernels.low_speed_blend_flat(np.ascontiguousarray(v).reshape(-1), float(threshold), out.reshape(-1))
+    return out
+
+
+def _per_run(x: FloatArray | float, n: int) -> FloatArray:
+    """A float or an (n,) array as a contiguous (n,) float array (no copy if it is one)."""
+    if isinstance(x, np.ndarray) and x.shape == (n,) and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    if isinstance(x, float):
+        return np.full(n, x)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)))
+
+
+def _per_wheel(x: FloatArray | float, n: int) -> FloatArray:
+    """A float or an array broadcastable to (n, 4) as a contiguous (n, 4) float array (no copy if it is one)."""
+    if isinstance(x, np.ndarray) and x.shape == (n, 4) and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    if isinstance(x, float):
+        return np.full((n, 4), x)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (n, 4)))
+
+
+@dataclass(frozen=True)
+class _StepConstants:
+    """Per model and step size: the constant arguments of the compiled stages of :func:`step`."""
+
+    tyre: np.ndarray  # the tyre's record (_kernels.tyre_record)
+    tyre_stage: FloatArray  # consts of _kernels.tyre_stage
+    body: FloatArray  # consts of _kernels.body_stage
+    slips: FloatArray  # consts of _control_kernels.wheel_slips
+    undriven_start: int
+    undriven_stop: int
+    driven_start: int  # driven wheels: columns driven_start .. driven_stop - 1
+    driven_stop: int
+
+
+def _step_constants(model: Model, dt: float) -> _StepConstants:
+    """The :class:`_StepConstants` of ``model`` and ``dt`` (built once per model and step size)."""
+    return _control_kernels.per_object(model, f"step {dt!r}", lambda m: _build_step_constants(m, dt))
+
+
+def _build_step_constants(model: Model, dt: float) -> _StepConstants:
+    v = model.vehicle
+    body, wh, susp, aero = v.body, v.wheels, v.suspension, v.aero
+    und = model.drive.undriven_cols
+    return _StepConstants(
+        _kernels.tyre_record(model.tyre),
+        np.array([0.02, 0.05, model.mu_x_ref, wh.low_speed_damping_long_Ns_per_m,
+                  wh.low_speed_damping_lat_Ns_per_m, wh.low_speed_threshold_m_s]),
+        np.array([dt, 0.5 * aero.air_density_kg_m3 * aero.drag_coefficient * aero.frontal_area_m2, body.mass_kg,
+                  body.yaw_inertia_kgm2,
+                  susp.roll_stiffness_front_Nm_per_rad + susp.roll_stiffness_rear_Nm_per_rad,
+                  susp.roll_damping_front_Nms_per_rad + susp.roll_damping_rear_Nms_per_rad,
+                  model.geo.sprung_mass, model.geo.roll_arm, body.roll_inertia_sprung_kgm2,
+                  model.geo.sprung_cg_height, susp.pitch_stiffness_Nm_per_rad, susp.pitch_damping_Nms_per_rad,
+                  body.pitch_inertia_sprung_kgm2, wh.min_slip_speed_m_s]),
+        np.concatenate([brk.estimate_constants(v.brakes), [brk.FREE_PRESSURE_MPA, wh.min_slip_speed_m_s]]),
+        und.start or 0, und.stop or 0, *_column_range(model.drive.driven_cols),
+    )
+
+
+def _column_range(cols: slice) -> tuple[int, int]:
+    """(first, stop) of a contiguous slice of the four wheel columns."""
+    first, stop, step = cols.indices(len(WHEELS))
+    if step != 1 or stop <= first:
+        raise ValueError(f"dynamics: driven wheel columns {cols!r} are not a contiguous non-empty range")
+    return first, stop
+
+
+def _load_scale(g_n: FloatArray | float, n: int) -> FloatArray:
+    """``g_n / g`` per run for the static loads, or an empty array on a flat road (loads unscaled)."""
+    if isinstance(g_n, float) and g_n == G:
+        return np.empty(0)
+    return _per_run(np.asarray(g_n) / G, n)
 
 
 @dataclass(frozen=True)
@@ -516,7 +599,7 @@ def step(
     motion, the wheel loads and the roll and pitch moments.
     """
     v, tyre, geo = model.vehicle, model.tyre, model.geo
-    body, wh, pt, br, esc_p = v.body, v.wheels, v.powertrain, v.brakes, v.esc
+    body, pt, br, esc_p = v.body, v.powertrain, v.brakes, v.esc
     lay = model.drive
     n = len(s.vx)
 
@@ -528,63 +611,57 @@ def step(
     cos_d, sin_d = np.cos(delta), np.sin(delta)
     gravity = road_gravity(grade, bank)
     g_x, g_y, g_n = gravity
-    fz = normal_loads(v, geo, s, gravity)
 
-    # --- tyre kinematics and forces -------------------------------------------------
-    v_cx, v_cy = contact_velocities(geo, s, delta, (cos_d, sin_d))
-    r_e = effective_rolling_radius(tyre, fz)
-    r_loaded = tyre.unloaded_radius - fz / tyre.vertical_stiffness
-    sigma_k, sigma_a = relaxation_lengths(tyre, fz)
-    sigma_k = np.maximum(sigma_k, 0.02)
-    sigma_a = np.maximum(sigma_a, 0.05)
-    kappa = clip(s.deflection_long / sigma_k, -1.0, 1.5)
-    alpha = np.arctan(s.deflection_lat / sigma_a)
-    fx, fy, mz = tyre_forces(tyre, kappa, alpha, fz, lambda_mu=lambda_mu, lambda_k=lambda_k, vx=v_cx)
-    v_sx = v_cx - s.omega * r_e  # longitudinal slip velocity (m/s)
-    blend = low_speed_blend(v_cx, wh.low_speed_threshold_m_s)
-    f_limit = model.mu_x_ref * lambda_mu * fz
-    fx = clip(fx - wh.low_speed_damping_long_Ns_per_m * blend * v_sx, -f_limit, f_limit)
-    fy = clip(fy - wh.low_speed_damping_lat_Ns_per_m * blend * v_cy, -f_limit, f_limit)
-    m_rr = rolling_resistance_moment(tyre, fz, v_cx)
-
-    # --- control unit: speed estimate, estimated slips, stability control ------------
-    r_col = s.yaw_rate[:, None]
-    wheel_v = s.omega * model.r_nominal  # wheel speeds with the calibrated radius (m/s)
-    # each wheel as a forward speed of the CG (steering angle, yaw rate and the sideslip estimate)
-    # the lateral speed's part of each wheel's speed along its heading (yaw rate, estimated sideslip)
-    yaw_xs = (r_col * geo.x[None, :] + (s.sideslip_estimate * s.speed_estimate)[:, None]) * sin_d
-    yaw_y = r_col * geo.y[None, :]
-    # braking or coasting: no drive torque asked for (or the brake pedal pressed)
-    braking = (pedal > 0.02) | (throttle_cmd < 0.02)
-    dvx = s.ax + s.yaw_rate * s.sideslip_estimate * s.speed_estimate  # dvx/dt = ax + r vy
-    s.speed_estimate = brk.estimate_speed(
-        br, s.speed_estimate, (wheel_v - yaw_xs) / cos_d + yaw_y, dvx, braking, lay.undriven_cols,
-        (s.brake_pressure < brk.FREE_PRESSURE_MPA) & (s.abs_active < 0.5), dt,
+    # --- loads, tyre kinematics and forces (compiled: _kernels.tyre_stage) -----------
+    const = _step_constants(model, dt)
+    g_x_n, g_y_n = _per_run(g_x, n), _per_run(g_y, n)
+    stage = np.empty((13, n, 4))
+    _kernels.tyre_stage(
+        const.tyre, const.tyre_stage, geo.x, geo.y, geo.fz_static, geo.load_transfer, _load_scale(g_n, n),
+        g_x_n, g_y_n, s.vx, s.vy, s.yaw_rate, s.roll, s.roll_rate, s.pitch, s.pitch_rate, s.ax, s.ay,
+        s.omega, s.deflection_long, s.deflection_lat, cos_d, sin_d,
+        _per_wheel(lambda_mu, n), _per_wheel(lambda_k, n), stage,
     )
-    v_ref = s.speed_estimate
-    ref_w = (v_ref[:, None] - yaw_y) * cos_d + yaw_xs  # each wheel centre's reference speed
-    slip = (wheel_v - ref_w) / np.maximum(np.abs(ref_w), wh.min_slip_speed_m_s)
+    fz, v_cx, v_cy, r_e, r_loaded, sigma_k, sigma_a, kappa, alpha, fx, fy, mz, v_sx = stage
+    m_rr = np.empty((n, 4))  # rolling resistance moment (tyre.rolling_resistance_moment, no Fx or camber term)
+    _rolling_resistance_flat(tyre, fz.reshape(-1), v_cx.reshape(-1), ROLLING_SIGN_SPEED_M_S, _ZERO, _ZERO, False,
+                             m_rr.reshape(-1))
+
+    # --- control unit: speed estimate, estimated slips (compiled: wheel_slips), stability control ----
+    # each wheel speed (calibrated radius) as a forward speed of the CG (steering angle, yaw rate, sideslip
+    # estimate); braking or coasting: no drive torque asked for (or the brake pedal pressed)
+    v_ref, ref_w, slip = np.empty(n), np.empty((n, 4)), np.empty((n, 4))
+    _control_kernels.wheel_slips(
+        const.slips, model.r_nominal, geo.x, geo.y, s.omega, s.yaw_rate, s.sideslip_estimate, s.speed_estimate,
+        s.ax, _per_run(pedal, n), _per_run(throttle_cmd, n), cos_d, sin_d, s.brake_pressure, s.abs_active,
+        const.undriven_start, const.undriven_stop, dt, v_ref, ref_w, slip,
+    )
+    s.speed_estimate = v_ref
     s.esc_clock = s.esc_clock + dt
     cycle = bool(s.esc_clock[0] >= esc_p.update_period_s - 0.5 * dt)
     if cycle:
         _control_cycle(model, s, v_ref, 0.5 * (d_left + d_right))
     esc_on = s.esc_active > 0.5
-    if esc_p.enabled and esc_on.any():
+    esc_any = bool(esc_on.any())
+    if esc_p.enabled and esc_any:
         throttle_cmd = throttle_cmd * esc_law.engine_factor(esc_p, s.esc_moment)
 
     # --- powertrain ------------------------------------------------------------------
     release, reapply = brk.abs_thresholds(br, G * s.friction_estimate)
     w_carrier = (s.omega * lay.share).sum(axis=1)
-    driven_slips = slip[:, lay.driven_cols]
-    driven_slip = driven_slips.max(axis=1)
-    throttle_eff = throttle_cmd * brk.tcs_factor(br, s.tcs_factor, driven_slip)
-    # drag-torque control (MSR): no engine braking / coast regeneration while a driven wheel locks up
-    dragging = (driven_slips.min(axis=1) < -br.tcs_slip_limit) if br.tcs_enabled else np.zeros(n, dtype=bool)
+    # the largest driven-wheel slip, the throttle after the traction control (brk.tcs_factor) and its next
+    # integral state (brk.tcs_integral, stored after the step), and the drag-torque control (MSR): no engine
+    # braking / coast regeneration while a driven wheel locks up (compiled: traction_rows)
+    driven_slip, throttle_eff, tcs_next, dragging = np.empty(n), np.empty(n), np.empty(n), np.empty(n, dtype=bool)
+    _control_kernels.traction_rows(brk.tcs_constants(br), slip, const.driven_start, const.driven_stop,
+                                   _per_run(throttle_cmd, n), _per_run(s.tcs_factor, n), dt, throttle_eff, driven_slip, tcs_next,
+                                   dragging)
     demand = brk.demand_pressures(br, pedal, proportioning=not br.ebd_enabled)
     g = model.overall_ratios[s.gear - 1]
     if v.motor is not None:
         # regeneration stops at the first ABS action on a driven wheel (or a driven wheel past the ABS
         # release slip) and stays off until the brake pedal is released
+        driven_slips = slip[:, lay.driven_cols]
         slipping = (driven_slips.min(axis=1) < -release[:, 0]) | (s.abs_active[:, lay.driven_cols].max(axis=1) > 0.5)
         s.regen_inhibit = np.where(pedal > 0.02, np.maximum(s.regen_inhibit, slipping), 0.0)
         fade = ptr.regen_fade(v.motor, v_ref) * ~((s.regen_inhibit > 0.5) | esc_on | dragging)
@@ -606,24 +683,20 @@ def step(
         t_motor = t_carrier / (pt.driveline_efficiency * g)
         regen = np.zeros((n, 4))
         battery = np.zeros(n)
-    drive = t_carrier[:, None] * lay.share[None, :]
 
-    # --- wheel spin (explicit part, before brakes) -----------------------------------
+    # --- wheel spin (explicit part, before brakes; compiled: wheel_spin_free) --------------
     # Wheels and the engine (or motor) inertia J_c seen at the carrier, coupled by the open
-    # differentials: (I + J_c s s^T) dw/dt = s T_c + T_ext, solved by Sherman-Morrison:
-    # dw/dt = D^-1 b - k D^-1 s (s^T D^-1 b), k = J_c / (1 + J_c s^T D^-1 s).
-    t_ext = m_rr - r_loaded * fx  # tyre torques about the wheel axis (N m)
-    inv_i = 1.0 / geo.inertia
-    soi = model.share_over_inertia
-    k_cpl = j_c / (1.0 + j_c * model.share_sq_over_inertia)
-    k_col = np.reshape(k_cpl, (-1, 1))
-    b_free = drive + t_ext
-    omega_free = s.omega + dt * (b_free * inv_i - k_col * soi * (b_free * soi).sum(axis=1, keepdims=True))
+    # differentials: (I + J_c s s^T) dw/dt = s T_c + T_ext, solved by Sherman-Morrison.
+    drive, k_cpl, omega_free = np.empty((n, 4)), np.empty(n), np.empty((n, 4))
+    _control_kernels.wheel_spin_free(
+        lay.share, geo.inertia, model.share_over_inertia, model.share_sq_over_inertia, s.omega,
+        _per_run(t_carrier, n), _per_run(j_c, n), m_rr, r_loaded, fx, dt, drive, k_cpl, omega_free,
+    )
 
     # --- brakes: pressure (regeneration, EBD, ESC, ABS), then Coulomb torque with stick ----
     if br.ebd_enabled and pedal.max() > 0.0:
         demand = brk.ebd_hold(br, demand, s.brake_pressure, slip)
-    if esc_on.any():
+    if esc_any:
         request = esc_law.wheel_pressures(esc_p, model.esc, s.esc_moment, s.yaw_rate)
         demand = np.maximum(demand, request)
         # the ESC sets the slip of the front wheel it brakes against oversteer: the ABS lets that wheel go to
@@ -631,63 +704,32 @@ def step(
         esc_front = (request > 0.0) & FRONT_WHEELS
         release = np.where(esc_front, np.maximum(release, esc_p.brake_slip_limit), release)
         reapply = np.where(esc_front, release * (br.abs_reapply_slip / br.abs_release_slip), reapply)
-    s.brake_pressure, s.abs_active = brk.abs_pressures(
-        br, demand, s.brake_pressure, s.abs_active, slip, ref_w, dt, release, reapply
+    search = (s.abs_slip_allowance, s.abs_pressure_trend, s.abs_search_direction)
+    s.brake_pressure, s.abs_active, search = brk.abs_control(
+        br, demand, s.brake_pressure, s.abs_active, slip, ref_w, dt, release, reapply, search, G * s.friction_estimate, s.ay
     )
-    capacity = s.brake_pressure * model.brake_gains
-    # mobility (1/kg m^2) of each wheel to its own brake torque (diagonal of the inverse mass matrix)
-    m_self = inv_i - k_col * soi * soi
-    brake_torque = -np.sign(omega_free) * np.minimum(capacity, np.abs(omega_free) / (m_self * dt))
-    omega_new = omega_free + dt * (brake_torque * inv_i - k_col * soi * (brake_torque * soi).sum(axis=1, keepdims=True))
+    s.abs_slip_allowance, s.abs_pressure_trend, s.abs_search_direction = search
+    brake_torque, omega_new = np.empty((n, 4)), np.empty((n, 4))
+    _control_kernels.brake_torques(model.brake_gains, geo.inertia, model.share_over_inertia, s.brake_pressure,
+                                   k_cpl, omega_free, dt, brake_torque, omega_new)
 
-    # --- body ------------------------------------------------------------------------
-    fxb = fx * cos_d - fy * sin_d
-    fyb = fx * sin_d + fy * cos_d
-    aero = v.aero
-    drag = 0.5 * aero.air_density_kg_m3 * aero.drag_coefficient * aero.frontal_area_m2 * s.vx * np.abs(s.vx)
-    m = body.mass_kg
-    ax = (fxb.sum(axis=1) - drag) / m + g_x
-    ay = fyb.sum(axis=1) / m + g_y
-    mz_total = (geo.x[None, :] * fyb - geo.y[None, :] * fxb + mz).sum(axis=1)
-    dr = mz_total / body.yaw_inertia_kgm2
-
-    susp = v.suspension
-    k_phi = susp.roll_stiffness_front_Nm_per_rad + susp.roll_stiffness_rear_Nm_per_rad
-    c_phi = susp.roll_damping_front_Nms_per_rad + susp.roll_damping_rear_Nms_per_rad
-    ms = geo.sprung_mass
-    ddphi = (
-        ms * (ay - g_y) * geo.roll_arm + ms * g_n * geo.roll_arm * np.sin(s.roll) - k_phi * s.roll
-        - c_phi * s.roll_rate
-    ) / body.roll_inertia_sprung_kgm2
-    ddtheta = (
-        -ms * (ax - g_x) * geo.sprung_cg_height
-        + ms * g_n * geo.sprung_cg_height * np.sin(s.pitch)
-        - susp.pitch_stiffness_Nm_per_rad * s.pitch
-        - susp.pitch_damping_Nms_per_rad * s.pitch_rate
-    ) / body.pitch_inertia_sprung_kgm2
-
-    # semi-implicit Euler: velocities, then positions with the new velocities
-    s.vx = s.vx + dt * (ax + s.yaw_rate * s.vy)
-    s.vy = s.vy + dt * (ay - s.yaw_rate * s.vx)
-    s.yaw_rate = s.yaw_rate + dt * dr
-    s.roll_rate = s.roll_rate + dt * ddphi
-    s.pitch_rate = s.pitch_rate + dt * ddtheta
-    s.roll = s.roll + dt * s.roll_rate
-    s.pitch = s.pitch + dt * s.pitch_rate
-    s.heading = s.heading + dt * s.yaw_rate
-    ch, sh = np.cos(s.heading), np.sin(s.heading)
-    s.x = s.x + dt * (s.vx * ch - s.vy * sh)
-    s.y = s.y + dt * (s.vx * sh + s.vy * ch)
+    # --- body, then tyre deflections (compiled: _kernels.body_stage) ------------------
+    c = np.ascontiguousarray
+    body_in = (c(s.x, dtype=np.float64), c(s.y, dtype=np.float64), c(s.heading, dtype=np.float64),
+               c(s.vx, dtype=np.float64), c(s.vy, dtype=np.float64), c(s.yaw_rate, dtype=np.float64),
+               c(s.roll, dtype=np.float64), c(s.roll_rate, dtype=np.float64), c(s.pitch, dtype=np.float64),
+               c(s.pitch_rate, dtype=np.float64), c(s.ax, dtype=np.float64), c(s.ay, dtype=np.float64))
+    body_out = np.empty((len(body_in), n))
+    new_long, new_lat = np.empty((n, 4)), np.empty((n, 4))
+    _kernels.body_stage(
+        const.body, geo.x, geo.y, g_x_n, g_y_n, _per_run(g_n, n), fx, fy, mz, cos_d, sin_d,
+        body_in, omega_new, r_e, v_cx, v_cy, sigma_k, sigma_a, s.deflection_long, s.deflection_lat,
+        body_out, new_long, new_lat,
+    )
+    (s.x, s.y, s.heading, s.vx, s.vy, s.yaw_rate, s.roll, s.roll_rate, s.pitch, s.pitch_rate,
+     s.ax, s.ay) = body_out
     s.omega = omega_new
-    s.ax, s.ay = ax, ay
-
-    # tyre deflections: implicit in the decay term, slip velocity with the new wheel speed
-    v_reg = np.maximum(np.abs(v_cx), wh.min_slip_speed_m_s)
-    s.deflection_long = (s.deflection_long + dt * (omega_new * r_e - v_cx)) / (1.0 + dt * v_reg / sigma_k)
-    s.deflection_lat = (s.deflection_lat - dt * v_cy) / (1.0 + dt * v_reg / sigma_a)
-    # a sliding contact patch cannot deflect further than where the force saturates
-    s.deflection_long = clip(s.deflection_long, -1.0 * sigma_k, 1.5 * sigma_k)
-    s.deflection_lat = clip(s.deflection_lat, -3.0 * sigma_a, 3.0 * sigma_a)
+    s.deflection_long, s.deflection_lat = new_long, new_lat
 
     # --- gearbox (its control unit decides in the slow cycle) and traction control ---------
     if v.motor is None:
@@ -696,11 +738,13 @@ def step(
             new_gear = ptr.select_gear(pt, s.gear, w_carrier, throttle_cmd, s.time_since_shift, g)
             s.time_since_shift = np.where(new_gear != s.gear, 0.0, s.time_since_shift)
             s.gear = new_gear
-    s.tcs_factor = brk.tcs_integral(br, s.tcs_factor, driven_slip, dt)
+    s.tcs_factor = tcs_next
 
     # --- steering-wheel torque ----------------------------------------------------------
-    m_kl, m_kr = kingpin_moments(fx[:, :2], fy[:, :2], mz[:, :2], v.steering)
-    my_sw = steering_wheel_torque(m_kl, m_kr, s.steer_rate, v.steering)
+    # (steering.kingpin_moments, then steering.steering_wheel_torque; compiled: steering_torque_rows)
+    rate = _per_run(s.steer_rate, n)
+    my_sw = np.empty(n)
+    _kernels.steering_torque_rows(steering_constants(v.steering), fx, fy, mz, rate, friction_sign(rate), my_sw)
 
     return StepOutput(
         fx=fx, fy=fy, mz=mz, fz=fz, kappa=kappa, alpha=alpha,

@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from . import _control_kernels as _ck
 from ._fast import clip
 from .vehicle import Brakes, Esc, G
 
@@ -164,14 +165,11 @@ def wheel_pressures(esc: Esc, c: EscConstants, moment: FloatArray, yaw_rate: Flo
 
     Outer front when the demand opposes the yaw rate (oversteer), inner rear when it adds to it (understeer).
     """
-    size = np.abs(moment)
-    left = moment > 0.0
-    front = moment * yaw_rate <= 0.0
-    p_front = np.where(front, np.minimum(size * c.pressure_per_moment[0], esc.max_pressure_MPa), 0.0)
-    p_rear = np.where(front, 0.0, np.minimum(size * c.pressure_per_moment[1], esc.max_pressure_MPa))
-    on_left = np.where(left, 1.0, 0.0)
-    on_right = 1.0 - on_left
-    return np.stack([p_front * on_left, p_front * on_right, p_rear * on_left, p_rear * on_right], axis=1)
+    m = np.ascontiguousarray(moment, dtype=np.float64).reshape(-1)
+    out = np.empty((m.shape[0], 4))
+    _ck.esc_wheel_pressures(c.pressure_per_moment[0], c.pressure_per_moment[1], esc.max_pressure_MPa, m,
+                            np.ascontiguousarray(np.broadcast_to(yaw_rate, m.shape), dtype=np.float64), out)
+    return out
 
 
 def engine_factor(esc: Esc, moment: FloatArray) -> FloatArray:

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from . import _control_kernels as _ck
 from ._fast import clip
 from .vehicle import RPM_TO_RAD_S, Motor, Powertrain
 
@@ -104,11 +105,18 @@ def carrier_speed(layout: DriveLayout, omega: FloatArray) -> FloatArray:
 
 def engine_torque(pt: Powertrain, w_e: FloatArray, throttle: FloatArray) -> FloatArray:
     """Engine torque (N m) at engine speed ``w_e`` (rad/s) and ``throttle`` in [0, 1]."""
-    speeds = pt.engine_speed_rad_s
-    full = np.interp(w_e, speeds, np.asarray(pt.engine_full_load_torque_Nm), right=0.0)
-    drag = np.interp(w_e, speeds, np.asarray(pt.engine_drag_torque_Nm))
-    full = np.where(w_e > speeds[-1], -drag, full)  # fuel cut above the rev limit
-    return throttle * full - (1.0 - throttle) * drag
+    w, thr = np.broadcast_arrays(np.asarray(w_e, dtype=np.float64), np.asarray(throttle, dtype=np.float64))
+    out = np.empty(w.shape)
+    _ck.engine_torque_flat(*engine_map(pt), np.ascontiguousarray(w).reshape(-1),
+                           np.ascontiguousarray(thr).reshape(-1), out.reshape(-1))
+    return out
+
+
+def engine_map(pt: Powertrain) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The engine map as float arrays: speeds (rad/s), full-load and drag torque (N m), once per powertrain."""
+    return _ck.per_object(pt, "engine_map", lambda p: (
+        p.engine_speed_rad_s, np.asarray(p.engine_full_load_torque_Nm, dtype=np.float64),
+        np.asarray(p.engine_drag_torque_Nm, dtype=np.float64)))
 
 
 def throttle_for_torque(pt: Powertrain, w_e: FloatArray, torque: FloatArray) -> FloatArray:
@@ -120,8 +128,14 @@ def throttle_for_torque(pt: Powertrain, w_e: FloatArray, torque: FloatArray) -> 
 
 
 def launch_speed(pt: Powertrain, throttle: FloatArray) -> FloatArray:
-    """Engine speed (rad/s) while the converter slips: idle at closed throttle, stall at full."""
-    return pt.idle_speed_rad_s + throttle * (pt.converter_stall_speed_rpm - pt.idle_speed_rpm) * RPM_TO_RAD_S
+    """Engine speed (rad/s) while the converter slips: idle at closed throttle, stall at full.
+
+    The kernel ``_control_kernels.launch_speed_flat`` (its helper is also :func:`driveline_torque`'s).
+    """
+    thr = np.asarray(throttle, dtype=np.float64)
+    out = np.empty(thr.shape)
+    _ck.launch_speed_flat(_driveline_constants(pt), np.ascontiguousarray(thr).reshape(-1), out.reshape(-1))
+    return out
 
 
 def gear_ratio(pt: Powertrain, gear: IntArray) -> FloatArray:
@@ -157,16 +171,23 @@ def driveline_torque(
         Lock-up clutch closed (engine inertia coupled to the wheels).
     """
     g = gear_ratio(pt, gear) if ratio is None else ratio
-    w_turbine = g * w_carrier
-    w_launch = launch_speed(pt, throttle)
-    locked = w_turbine >= w_launch
-    w_e = np.where(locked, w_turbine, w_launch)
-    t_e = engine_torque(pt, w_e, throttle)
-    sr = clip(w_turbine / w_e, 0.0, 1.0)
-    tr0 = pt.converter_stall_torque_ratio
-    tr = tr0 - (tr0 - 1.0) * np.minimum(sr / pt.converter_coupling_speed_ratio, 1.0)
-    t_in = np.where(locked, t_e, tr * np.maximum(t_e, 0.0))
-    return pt.driveline_efficiency * g * t_in, w_e, locked
+    if all(isinstance(x, np.ndarray) and x.ndim == 1 and x.dtype == np.float64 and x.flags.c_contiguous
+           for x in (g, w_carrier, throttle)) and len(g) == len(w_carrier) == len(throttle):
+        arrays: tuple[FloatArray, ...] = (g, w_carrier, throttle)  # the time loop's case: no copies
+    else:
+        arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (g, w_carrier, throttle)))
+    shape = arrays[0].shape
+    g_, w_c, thr = (np.ascontiguousarray(x).reshape(-1) for x in arrays)
+    torque, w_e, locked = np.empty(g_.shape), np.empty(g_.shape), np.empty(g_.shape, dtype=np.bool_)
+    _ck.driveline_flat(_driveline_constants(pt), *engine_map(pt), g_, w_c, thr, torque, w_e, locked)
+    return torque.reshape(shape), w_e.reshape(shape), locked.reshape(shape)
+
+
+def _driveline_constants(pt: Powertrain) -> FloatArray:
+    """The constants of :func:`~._control_kernels.driveline_flat` (launch speed of :func:`launch_speed`)."""
+    return _ck.per_object(pt, "driveline", lambda p: np.array([
+        p.idle_speed_rad_s, p.converter_stall_speed_rpm - p.idle_speed_rpm, RPM_TO_RAD_S,
+        p.converter_stall_torque_ratio, p.converter_coupling_speed_ratio, p.driveline_efficiency]))
 
 
 def shift_thresholds(pt: Powertrain, throttle: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -18,7 +18,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from . import _kernels
+
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 
 class TriangleDecimator:
@@ -70,18 +73,37 @@ class TriangleDecimator:
 
     def add(self, i_step: int, values: FloatArray) -> None:
         """Add the values of step ``i_step`` (time ``i_step * dt``); steps must come in order."""
+        f = self._begin_step(i_step)
+        if f is not None:
+            v = np.asarray(values, dtype=np.float64)
+            _kernels.accumulate_2d(self._s0, self._s1, np.broadcast_to(v, self._s0.shape), f)
+
+    def add_columns(self, i_step: int, buf: FloatArray, blocks: tuple[FloatArray, ...], block_cols: IntArray,
+                    columns: tuple[FloatArray, ...], column_cols: IntArray, pairs: FloatArray, pair_col: int) -> None:
+        """Write step ``i_step``'s values into the row buffer ``buf`` ``(n_runs, n_quantities)``, then :meth:`add` it.
+
+        ``blocks`` are contiguous ``(n_runs, 4)`` arrays for columns ``block_cols[k] .. block_cols[k] + 3``,
+        ``columns`` contiguous ``(n_runs,)`` arrays for columns ``column_cols[k]``, the first two columns of
+        ``pairs`` go to ``pair_col, pair_col + 1``; one compiled pass (``_kernels.fill_rows``). Columns not
+        named keep their values.
+        """
+        f = self._begin_step(i_step)
+        _kernels.fill_rows(buf, blocks, block_cols, columns, column_cols, pairs, pair_col, self._s0, self._s1,
+                           0.0 if f is None else f, f is not None)
+
+    def _begin_step(self, i_step: int) -> float | None:
+        """Step ``i_step``'s weight ``f`` in its bin (closing the previous bin), or None past the last sample."""
         k, r = divmod(i_step, self.m)
         if k != self._bin:
             self._close_bin()
             self._bin = k
         if k >= self.n_samples:
-            return
+            return None
         f = r / self.m
-        self._s0 += values
         self._w0 += 1.0
         if f > 0.0:
-            self._s1 += f * values
             self._w1 += f
+        return f
 
     def result(self) -> FloatArray:
         """The filtered samples, shape ``(n_runs, n_samples, n_quantities)``."""

@@ -36,6 +36,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from . import _control_kernels as _ck
+from . import _kernels
 from .vehicle import Steering
 
 FloatArray = npt.NDArray[np.float64]
@@ -62,23 +64,44 @@ def kingpin_moments(
     """Moments about the left and right kingpin axes (N m) from front tyre forces.
 
     ``fx``, ``fy``, ``mz`` have a last axis of 2 (left, right front wheel),
-    in the wheel frame (ISO signs).
+    in the wheel frame (ISO signs). Compiled (``_kernels.kingpin_moments_2d``).
     """
-    t_m = steering.mechanical_trail_m
-    s = steering.scrub_radius_m
-    m_left = mz[..., 0] - t_m * fy[..., 0] - s * fx[..., 0]
-    m_right = mz[..., 1] - t_m * fy[..., 1] + s * fx[..., 1]
+    fx_a, fy_a, mz_a = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (fx, fy, mz)))
+    shape = fx_a.shape[:-1]
+    fx_r, fy_r, mz_r = (np.ascontiguousarray(a).reshape(-1, a.shape[-1]) for a in (fx_a, fy_a, mz_a))
+    m_left, m_right = np.empty(shape), np.empty(shape)
+    _kernels.kingpin_moments_2d(steering_constants(steering), fx_r, fy_r, mz_r, m_left.reshape(-1),
+                                m_right.reshape(-1))
     return m_left, m_right
 
 
 def steering_wheel_torque(
     m_kp_left: FloatArray, m_kp_right: FloatArray, steer_rate: FloatArray, steering: Steering
 ) -> FloatArray:
-    """Driver's steering-wheel torque ``My_SW`` (N m, positive counter-clockwise)."""
-    load = -(m_kp_left + m_kp_right) / steering.ratio * steering.assist_fraction
-    rate = np.asarray(steer_rate, dtype=np.float64)
-    return (
-        load
-        + steering.column_damping_Nms_per_rad * rate
-        + steering.column_friction_Nm * np.tanh(rate / 0.05)
-    )
+    """Driver's steering-wheel torque ``My_SW`` (N m, positive counter-clockwise).
+
+    Compiled (``_kernels.steering_wheel_torque_flat``) but for the friction's smoothed sign
+    ``tanh(rate / 0.05)`` (NumPy's ``tanh``).
+    """
+    m_l, m_r, rate = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (m_kp_left, m_kp_right, steer_rate)))
+    left, right, rate_f = (np.ascontiguousarray(a).reshape(-1) for a in (m_l, m_r, rate))
+    out = np.empty(rate.shape)
+    _kernels.steering_wheel_torque_flat(steering_constants(steering), left, right, rate_f, friction_sign(rate_f),
+                                        out.reshape(-1))
+    return out
+
+
+def friction_sign(steer_rate: FloatArray) -> FloatArray:
+    """The column friction's smoothed sign ``tanh(rate / 0.05)`` (rate in rad/s)."""
+    return np.tanh(steer_rate / COLUMN_FRICTION_RATE_RAD_S)
+
+
+COLUMN_FRICTION_RATE_RAD_S = 0.05
+"""Steering-wheel rate (rad/s) of the column friction's smoothed sign."""
+
+
+def steering_constants(steering: Steering) -> FloatArray:
+    """The constants of the steering kernels (``_kernels.kingpin_moments_2d``), built once per ``steering``."""
+    return _ck.per_object(steering, "steering", lambda st: np.array([
+        st.mechanical_trail_m, st.scrub_radius_m, st.ratio, st.assist_fraction, st.column_damping_Nms_per_rad,
+        st.column_friction_Nm]))

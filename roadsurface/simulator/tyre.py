@@ -55,7 +55,6 @@ MF 5.2 relaxation lengths for it.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from importlib.resources import as_file, files
@@ -65,6 +64,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from roadsurface.simulator import _kernels
 from roadsurface.simulator.tir import TirFileError, TyreParams, read_tir
 
 __all__ = [
@@ -470,172 +470,16 @@ def tyre_forces(
     >>> bool(Fy > 0 and Mz < 0)
     True
     """
-    kappa_a = _as_float(kappa)
-    alpha_a = _as_float(alpha)
-    fz = np.maximum(_as_float(Fz), 0.0)  # N; a lifted wheel carries no load
-    gam = _scalar_or_array(gamma)
-    lam = _scalar_or_array(lambda_mu)
-    lam_k = _scalar_or_array(lambda_k)
-    if vx is None:
-        sgn_vx: Any = 1.0
-    else:
-        sgn_vx = np.where(_as_float(vx) < 0.0, -1.0, 1.0)
-
-    r0 = p.unloaded_radius  # m
-    mf6 = p.is_mf6  # MF 6.1 equations (pressure and MF 6.1 camber terms)
-    dpi = p.pressure_increment  # dp_i (4.E2b), 0 for MF 5.x and at nominal pressure
-    fz0p, dfz = _load_increment(p, fz)  # N, -
-    alpha_s = np.tan(alpha_a)  # alpha* (4.E3), sign of V_cx already in alpha's definition
-    cos_alpha = np.cos(alpha_a)  # cos'(alpha) = |V_cx| / V_c (4.E6)
-    gamma_s = np.sin(gam) if isinstance(gam, np.ndarray) else math.sin(gam)  # gamma* (4.E4)
-    # camber seen by Fx, Fy, Mz: MF 5.2 LGAX / LGAY / LGAZ; MF 6.1 gamma* itself
-    gamma_x, gamma_y, gamma_z = _camber(p, gamma_s)
-    camber = not _is_zero(gamma_s)
-    gamma_sq = gamma_s * gamma_s if (mf6 and camber) else 0.0  # gamma*^2 of the MF 6.1 terms
-    lmux = p.lmux * lam  # lambda*_mux = lambda'_mux (4.E7, 4.E8 with LMUV = 0, A_mu = 1)
-    lmuy = p.lmuy * lam  # lambda*_muy = lambda'_muy
-
-    # ---- pure longitudinal slip, Fx0 (4.E9-4.E18) --------------------------------
-    shx = _lin(p.phx1 * p.lhx, p.phx2 * p.lhx, dfz)  # horizontal shift (4.E17), -
-    kappa_x = kappa_a if _is_zero(shx) else kappa_a + shx  # (4.E10)
-    c_x = p.pcx1 * p.lcx  # shape factor (4.E11), -
-    mu_x = _mu_x(p, dfz, gamma_x, lmux)  # (4.E13), -
-    d_x = mu_x * fz  # peak value (4.E12), N
-    e_x = _quad(p.pex1 * p.lex, p.pex2 * p.lex, p.pex3 * p.lex, dfz)  # curvature (4.E14)
-    if p.pex4 != 0.0:  # drive / brake asymmetry, (1 - pEx4 sgn(kappa_x))
-        e_x = e_x * (1.0 - p.pex4 * np.sign(kappa_x))
-    e_x = _cap_one(e_x)  # <= 1
-    k_x = _kx(p, fz, dfz)  # slip stiffness (4.E15), N
-    if not _is_one(lam_k):
-        k_x = k_x * lam_k  # road scaling LKX
-    b_x = k_x / (c_x * d_x + _EPS_FORCE)  # stiffness factor (4.E16), -
-    fx0 = d_x * _sin_mf(b_x, c_x, e_x, kappa_x)  # (4.E9), N
-    svx_coeff = _lin(p.pvx1, p.pvx2, dfz)  # vertical shift S_Vx / Fz (4.E18), -
-    if not _is_zero(svx_coeff):
-        fx0 = fx0 + fz * svx_coeff * (p.lvx * lmux)
-
-    # ---- pure lateral slip, Fy0 (4.E19-4.E30) ------------------------------------
-    if mf6:
-        k_y = _ky_mf6(p, fz, fz0p, gamma_s)  # cornering stiffness (4.E25, MF 6.1), N/rad
-        if not _is_one(lam_k):
-            k_y = k_y * lam_k  # road scaling LKY
-        shy = _lin(p.phy1 * p.lhy, p.phy2 * p.lhy, dfz)  # (4.E27) without camber, rad
-        svyg_coeff: Any = 0.0  # S_Vyg / (Fz lambda'_muy) (4.E28), -
-        if camber:
-            svyg_coeff = _lin(p.pvy3, p.pvy4, dfz) * gamma_s * p.lkyc
-            kyg0 = fz * _lin(p.pky6, p.pky7, dfz) * ((1.0 + p.ppy5 * dpi) * p.lkyc)  # (4.E30), N/rad
-            # camber shift (K_yg0 gamma* - S_Vyg) / K'_ya (4.E27, zeta_0 = zeta_4 = 1), rad
-            shy = shy + (kyg0 * gamma_s - fz * svyg_coeff * lmuy) / (k_y + _EPS_STIFFNESS)
-    else:
-        shy = _lin(p.phy1 * p.lhy, p.phy2 * p.lhy, dfz) + p.phy3 * gamma_y  # (4.E27), rad
-    alpha_y = alpha_s if _is_zero(shy) else alpha_s + shy  # (4.E20)
-    c_y = p.pcy1 * p.lcy  # shape factor (4.E21), -
-    mu_y = _mu_y(p, dfz, gamma_y, lmuy)  # (4.E23), -
-    d_y = mu_y * fz  # peak value (4.E22), N
-    e_y = _lin(p.pey1 * p.ley, p.pey2 * p.ley, dfz)  # curvature (4.E24)
-    e_y_asym = p.pey3 + p.pey4 * gamma_y  # asymmetry, (1 - (pEy3 + pEy4 gamma*) sgn(alpha_y))
-    if mf6 and camber and p.pey5 != 0.0:  # MF 6.1: (1 + pEy5 gamma*^2 - asym sgn(alpha_y))
-        e_y = e_y * (1.0 + p.pey5 * gamma_sq - e_y_asym * np.sign(alpha_y))
-    elif not _is_zero(e_y_asym):
-        e_y = e_y * (1.0 - e_y_asym * np.sign(alpha_y))
-    e_y = _cap_one(e_y)  # <= 1
-    if not mf6:
-        k_y = _ky(p, fz, fz0p, gamma_y)  # cornering stiffness (4.E25, MF 5.2), N/rad
-        if not _is_one(lam_k):
-            k_y = k_y * lam_k  # road scaling LKY
-    b_y = k_y / (c_y * d_y + _EPS_FORCE)  # stiffness factor (4.E26), 1/rad
-    fy0 = d_y * _sin_mf(b_y, c_y, e_y, alpha_y)  # (4.E19), N
-    if mf6:  # S_Vy = Fz (pVy1 + pVy2 dfz) LVY lambda'_muy + S_Vyg (4.E28-4.E29)
-        svy_coeff = _lin(p.pvy1, p.pvy2, dfz) * p.lvy + svyg_coeff
-    else:
-        svy_coeff = _lin(p.pvy1, p.pvy2, dfz) * p.lvy + _lin(p.pvy3, p.pvy4, dfz) * gamma_y
-    svy: Any = 0.0  # vertical shift S_Vy (4.E29), N
-    if not _is_zero(svy_coeff):
-        svy = fz * svy_coeff * lmuy
-        fy0 = fy0 + svy
-
-    # ---- combined slip: Fx = G_xa Fx0 (4.E50), Fy = G_yk Fy0 + S_Vyk (4.E58) -----
-    fx = _g_xa(p, kappa_a, alpha_s, dfz, gamma_sq) * fx0  # N
-    fy = _g_yk(p, kappa_a, alpha_s, dfz, gamma_sq) * fy0  # N
-    dvyk_coeff = _lin(p.rvy1, p.rvy2, dfz) + p.rvy3 * gamma_s  # D_Vyk / (mu_y Fz) (4.E67)
-    svyk: Any = 0.0  # kappa-induced side force S_Vyk (4.E66), N
-    if not _is_zero(dvyk_coeff):
-        rvy4_alpha = p.rvy4 * alpha_s
-        dvyk = mu_y * fz * dvyk_coeff / np.sqrt(1.0 + rvy4_alpha * rvy4_alpha)  # (4.E67), N
-        svyk = dvyk * np.sin(p.rvy5 * np.arctan(p.rvy6 * kappa_a)) * p.lvyka  # (4.E66), N
-        fy = fy + svyk
-
-    # ---- aligning moment, pure-slip coefficients (4.E31-4.E49) -------------------
-    k_y_reg = k_y + _EPS_STIFFNESS  # K'_ya (4.E39), N/rad
-    sht = _lin(p.qhz1, p.qhz2, dfz) + _lin(p.qhz3, p.qhz4, dfz) * gamma_z  # (4.E35), rad
-    alpha_t = alpha_s if _is_zero(sht) else alpha_s + sht  # (4.E34)
-    if mf6:  # MF 6.1: (1 + qBz5 |gamma*| + qBz6 gamma*^2) (4.E40)
-        camber_bt = 1.0 + p.qbz5 * _abs(gamma_z) + p.qbz6 * gamma_z * gamma_z
-    else:  # MF 5.2: (1 + qBz4 gamma* + qBz5 |gamma*|)
-        camber_bt = 1.0 + p.qbz4 * gamma_z + p.qbz5 * _abs(gamma_z)
-    b_t = _quad(p.qbz1, p.qbz2, p.qbz3, dfz) * (  # trail slope factor (4.E40), 1/rad
-        camber_bt * (p.lky * lam_k) / (lmuy + _EPS_MU)
-    )
-    c_t = p.qcz1  # (4.E41)
-    if mf6:  # MF 6.1: (1 + qDz3 |gamma*| + qDz4 gamma*^2) (1 - pPz1 dp_i) (4.E42-4.E43)
-        camber_dt = 1.0 + p.qdz3 * _abs(gamma_z) + p.qdz4 * gamma_z * gamma_z
-        if dpi != 0.0:
-            camber_dt = camber_dt * (1.0 - p.ppz1 * dpi)
-    else:
-        camber_dt = 1.0 + p.qdz3 * gamma_z + p.qdz4 * gamma_z * gamma_z
-    d_t = fz * _lin(p.qdz1, p.qdz2, dfz) * (  # peak trail (4.E42-4.E43), m
-        camber_dt * (r0 / fz0p) * p.ltr
-    )
-    if vx is not None:
-        d_t = d_t * sgn_vx  # sgn(V_cx): the trail is behind the centre in the direction of travel
-    e_t = _quad(p.qez1, p.qez2, p.qez3, dfz)  # trail curvature (4.E44)
-    e_t_asym = p.qez4 + p.qez5 * gamma_z
-    if not _is_zero(e_t_asym):
-        e_t = e_t * (1.0 + e_t_asym * (2.0 / math.pi) * np.arctan(b_t * c_t * alpha_t))
-    e_t = _cap_one(e_t)  # <= 1
-
-    # ---- aligning moment, combined slip (4.E71-4.E78) ----------------------------
-    # alpha_t,eq = sqrt(alpha_t^2 + (K_xk / K'_ya)^2 kappa^2) sgn(alpha_t)  (4.E77), rad.
-    # The factor sgn(alpha_t) is left out: t (4.E73) and M_zr (4.E75) are even functions
-    # of alpha_t,eq and alpha_r,eq (cos of an odd function), so it has no effect.
-    kx_over_ky_kappa = k_x / k_y_reg * kappa_a  # rad
-    kk2 = kx_over_ky_kappa * kx_over_ky_kappa  # rad^2
-    alpha_t_eq = np.sqrt(alpha_t * alpha_t + kk2)  # (4.E77), rad
-    trail = d_t * _cos_mf(b_t, c_t, e_t, alpha_t_eq) * cos_alpha  # pneumatic trail t (4.E73), m
-    fy_prime = fy if _is_zero(svyk) else fy - svyk  # F'_y (4.E74), N
-    mz = -trail * fy_prime  # N m
-    # moment arm of Fx: s = R0 {sSz1 + sSz2 (Fy / Fz0') + (sSz3 + sSz4 dfz) gamma*} LS (4.E76), m
-    s_arm = (r0 * p.ls) * (p.ssz1 + _lin(p.ssz3, p.ssz4, dfz) * gamma_z)
-    if p.ssz2 != 0.0:
-        s_arm = s_arm + (r0 * p.ls * p.ssz2 / fz0p) * fy
-    if not _is_zero(s_arm):
-        mz = mz + s_arm * fx
-    # residual torque: M_zr = D_r cos[atan(B_r alpha_r,eq)] (4.E75, C_r = 1 in MF 5.2)
-    if not mf6:
-        d_r_coeff = _lin(p.qdz6, p.qdz7, dfz) * p.lres + _lin(p.qdz8, p.qdz9, dfz) * gamma_z
-    elif camber:  # MF 6.1 (4.E47): + ((qDz8 + qDz9 dfz)(1 + pPz2 dp_i) + (qDz10 + qDz11 dfz)|g|) g LKZC
-        camber_r = _lin(p.qdz8, p.qdz9, dfz) * (1.0 + p.ppz2 * dpi)
-        camber_r = camber_r + _lin(p.qdz10, p.qdz11, dfz) * _abs(gamma_z)
-        d_r_coeff = _lin(p.qdz6, p.qdz7, dfz) * p.lres + camber_r * gamma_z * p.lkzc
-    else:
-        d_r_coeff = _lin(p.qdz6, p.qdz7, dfz) * p.lres
-    if not _is_zero(d_r_coeff):
-        d_r = fz * d_r_coeff * ((r0 * lmuy) * cos_alpha)  # (4.E47, MF 5.2), N m
-        if vx is not None:
-            d_r = d_r * sgn_vx
-        b_r = p.qbz9 * (p.lky * lam_k) / (lmuy + _EPS_MU)  # (4.E45), 1/rad
-        if p.qbz10 != 0.0:
-            b_r = b_r + p.qbz10 * b_y * c_y
-        shf = shy if _is_zero(svy) else shy + svy / k_y_reg  # (4.E38), rad
-        alpha_r = alpha_s if _is_zero(shf) else alpha_s + shf  # (4.E37)
-        alpha_r_eq = np.sqrt(alpha_r * alpha_r + kk2)  # (4.E78), rad
-        b_r_a = b_r * alpha_r_eq
-        mz = mz + d_r / np.sqrt(1.0 + b_r_a * b_r_a)  # (4.E71-4.E72), N m
-    shape = np.broadcast_shapes(
-        kappa_a.shape, alpha_a.shape, fz.shape, np.shape(gam), np.shape(lam), np.shape(lam_k),
-        np.shape(sgn_vx),
-    )
-    return _full(fx, shape), _full(fy, shape), _full(mz, shape)
+    arrays = [_as_float(x) for x in (kappa, alpha, Fz, gamma, lambda_mu, lambda_k)]
+    gamma_array = arrays[3].ndim > 0
+    sgn_vx = np.array(1.0) if vx is None else np.where(_as_float(vx) < 0.0, -1.0, 1.0)
+    shape = np.broadcast_shapes(*(a.shape for a in arrays), sgn_vx.shape)
+    flat = [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (*arrays, sgn_vx)]
+    fx, fy, mz = (np.empty(shape) for _ in range(3))
+    kappa_f, alpha_f, fz_f, gamma_f, lam_f, lam_k_f, sgn_f = flat
+    _kernels.tyre_forces_flat(_kernels.tyre_record(p), kappa_f, alpha_f, fz_f, gamma_f, lam_f, lam_k_f, sgn_f,
+                              gamma_array, fx.reshape(-1), fy.reshape(-1), mz.reshape(-1))
+    return fx, fy, mz
 
 
 def _full(x: Any, shape: tuple[int, ...]) -> FloatArray:
@@ -785,14 +629,8 @@ def effective_rolling_radius(p: TyreParams, Fz: ArrayLike) -> FloatArray:
     r_e(0) = Q_RE0 R0; the vertical stiffness is the file's linear
     VERTICAL_STIFFNESS (its pressure and quadratic terms PFZ1, Q_FZ2 are not read).
     """
-    fz = np.maximum(_as_float(Fz), 0.0)  # N
-    rho_nominal = p.fnomin / p.vertical_stiffness  # deflection at Fz0, m
-    rho_d = fz / p.fnomin  # normalised deflection, -
-    free_radius = p.unloaded_radius * p.q_re0 if p.is_mf6 else p.unloaded_radius  # m
-    return np.asarray(
-        free_radius - rho_nominal * (p.dreff * np.arctan(p.breff * rho_d) + p.freff * rho_d),
-        dtype=np.float64,
-    )
+    r_e, _, _ = _rolling_radius_and_relaxation(p, Fz, 0.0)
+    return r_e
 
 
 def relaxation_lengths(
@@ -806,20 +644,23 @@ def relaxation_lengths(
     Use with the first-order slip lag d(kappa')/dt = (kappa - kappa') |V_x| / sigma_kappa
     (Pacejka 2012 sec. 7.2) to keep slips finite near standstill.
     """
-    fz = np.maximum(_as_float(Fz), 0.0)
-    fz0p, dfz = _load_increment(p, fz)
-    r0 = p.unloaded_radius
-    sigma_kappa = fz * (p.ptx1 + p.ptx2 * dfz) * np.exp(-p.ptx3 * dfz) * (r0 / fz0p) * p.lsgkp
-    gamma_y = np.sin(_as_float(gamma)) * p.lgay
-    sigma_alpha = (
-        p.pty1
-        * np.sin(2.0 * np.arctan(fz / (p.pty2 * fz0p)))
-        * (1.0 - p.pky3 * np.abs(gamma_y))
-        * r0
-        * p.lfzo
-        * p.lsgal
-    )
-    return np.asarray(sigma_kappa, dtype=np.float64), np.asarray(sigma_alpha, dtype=np.float64)
+    _, sigma_kappa, sigma_alpha = _rolling_radius_and_relaxation(p, Fz, gamma)
+    return sigma_kappa, sigma_alpha
+
+
+def _rolling_radius_and_relaxation(p: TyreParams, Fz: ArrayLike, gamma: ArrayLike
+                                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(r_e, sigma_kappa, sigma_alpha) of the broadcast shape, from the compiled kernel (:mod:`._kernels`)."""
+    fz, gam = _as_float(Fz), _as_float(gamma)
+    shape = np.broadcast_shapes(fz.shape, gam.shape)
+    out = [np.empty(shape) for _ in range(3)]
+    _kernels.rolling_radius_flat(_kernels.tyre_record(p), *(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1)
+                                                          for a in (fz, gam)), *(o.reshape(-1) for o in out))
+    return out[0], out[1], out[2]
+
+
+ROLLING_SIGN_SPEED_M_S = 0.1
+"""Default ``v_smooth`` of :func:`rolling_resistance_moment`: the speed scale of its smoothed sign (m/s)."""
 
 
 def rolling_resistance_moment(
@@ -828,7 +669,7 @@ def rolling_resistance_moment(
     vx: ArrayLike,
     *,
     Fx: ArrayLike = 0.0,
-    v_smooth: float = 0.1,
+    v_smooth: float = ROLLING_SIGN_SPEED_M_S,
     gamma: ArrayLike = 0.0,
 ) -> FloatArray:
     """Rolling resistance moment M_y about the wheel axis (N m), MF 5.2 (QSY1-QSY4) or MF 6.1.
@@ -858,22 +699,41 @@ def rolling_resistance_moment(
     """
     if not v_smooth > 0.0:
         raise ValueError(f"v_smooth must be > 0 m/s, got {v_smooth!r}")
-    fz = np.maximum(_as_float(Fz), 0.0)  # N
-    v = _as_float(vx)  # m/s
-    v_ratio = v / p.longvl  # V_x / V0, -
-    v_ratio2 = v_ratio * v_ratio
-    coefficient = (
-        p.qsy1 + p.qsy2 * _as_float(Fx) / p.fnomin + p.qsy3 * np.abs(v_ratio) + p.qsy4 * v_ratio2 * v_ratio2
-    )
+    fz_in, v, fx, gamma_a = _as_float(Fz), _as_float(vx), _as_float(Fx), _as_float(gamma)
+    shape = np.broadcast_shapes(fz_in.shape, v.shape, fx.shape, *((gamma_a.shape,) if p.is_mf6 else ()))
+    camber = bool(p.is_mf6 and np.any(gamma_a != 0.0))
+    out = np.empty(shape)
+    _rolling_resistance_flat(p, _flat_operand(fz_in, shape), _flat_operand(v, shape), v_smooth,
+                             _flat_operand(fx, shape), _flat_operand(gamma_a, shape) if camber else _ZERO, camber,
+                             out.reshape(-1))
+    return out
+
+
+_ZERO = np.zeros(1)  # a zero operand of a flat kernel (kernels never write it)
+_NO_VALUES = np.empty(0)
+
+
+def _rolling_resistance_flat(p: TyreParams, fz: FloatArray, v: FloatArray, v_smooth: float, fx: FloatArray,
+                             gamma: FloatArray, camber: bool, out: FloatArray) -> None:
+    """:func:`rolling_resistance_moment` of 1-d operands (length of ``out`` or 1) into ``out``.
+
+    The smoothed sign (NumPy's ``tanh``) and MF 6.1's load and pressure factor (NumPy's power) are
+    evaluated here, the rest in ``_kernels.rolling_resistance_flat``; :func:`~.dynamics.step` calls it directly.
+    """
+    sign_v = np.tanh(v / v_smooth)
+    load_pressure = _NO_VALUES
     if p.is_mf6:
-        gamma_a = _as_float(gamma)
-        if np.any(gamma_a != 0.0):
-            coefficient = coefficient + (p.qsy5 + p.qsy6 * fz / p.fnomin) * gamma_a * gamma_a
-        load_pressure = (fz / p.fnomin) ** p.qsy7 * (1.0 + p.pressure_increment) ** p.qsy8  # -
-        return np.asarray(
-            -np.tanh(v / v_smooth) * p.fnomin * p.unloaded_radius * coefficient * load_pressure * p.lmy,
-            dtype=np.float64,
-        )
-    return np.asarray(
-        -np.tanh(v / v_smooth) * fz * p.unloaded_radius * coefficient * p.lmy, dtype=np.float64
-    )
+        load_pressure = (np.maximum(fz, 0.0) / p.fnomin) ** p.qsy7 * (1.0 + p.pressure_increment) ** p.qsy8  # -
+        if load_pressure.shape != out.shape:
+            load_pressure = np.ascontiguousarray(np.broadcast_to(load_pressure, out.shape))
+    _kernels.rolling_resistance_flat(_kernels.tyre_record(p), fz, v, sign_v, fx, gamma, camber, load_pressure, out)
+
+
+def _flat_operand(a: FloatArray, shape: tuple[int, ...], full: bool = False) -> FloatArray:
+    """``a`` as a contiguous 1-d operand of a flat kernel over ``shape``: one element if it is one (broadcast
+    in the kernel, unless ``full``), else its values broadcast to ``shape``."""
+    if a.size == 1 and not full:
+        return np.ascontiguousarray(a, dtype=np.float64).reshape(1)
+    if a.shape == shape and a.flags.c_contiguous:
+        return a.reshape(-1)
+    return np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1)

@@ -24,29 +24,57 @@ The protocol (docs/leaderboard.md):
    ``leaderboard.png``; ``benchmark.json`` with the configuration, the
    protocol record (which stage first read a test run), the paired
    difference between the two best models of each table, and timings.
+
+On a Dask cluster (``BenchmarkOptions.scheduler``): every fit of stage 2
+but the ensemble's is a task (:func:`fit_task`: it reads the catalog's
+non-test runs, fits, calibrates and saves its model atomically into the
+staging folder of ``OUT``, which the client then loads back); the ensemble,
+which votes its members' fitted models, is fitted by the client afterwards.
+Stage 3's predictions are tasks as in ``evaluate``
+(:func:`~roadsurface.evaluation.scoring.cluster_predictions`). Simulated
+catalogs (stage 1) stay on this machine. The leaderboard's numbers equal the
+local run's; the run folders and ``OUT``'s parent must be reachable by every
+worker at the same path.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
 
+from .._cluster import connect, n_workers, run_tasks
 from .._io import atomic_dir, check_output_dir, write_json
 from ..data.catalog import Catalog
 from ..data.run_folders import read_runs
 from ..data.runs import Run
-from ..data.windows import NORMALISE_METHODS, Normaliser, WindowSet, make_windows, protocol_datasets
+from ..data.windows import (
+    NORMALISE_METHODS,
+    Normaliser,
+    ProtocolData,
+    WindowSet,
+    make_windows,
+    protocol_datasets,
+)
 from ..evaluation.intervals import paired_difference
 from ..evaluation.leaderboard import LeaderboardEntry, score_entry, write_leaderboard
 from ..evaluation.machine import machine_info, usable_cores
 from ..evaluation.results import ModelEvaluation, to_jsonable
-from ..evaluation.scoring import evaluate_model
+from ..evaluation.scoring import (
+    TASK_WINDOWS,
+    Predictions,
+    PredictRequest,
+    cluster_predictions,
+    evaluate_model,
+)
+from ..models.bundle import load_bundle
+from ..models.conformal import load_conformal_mu
 from ..models.persistence import read_model_doc
 from .cache import apply_seed, quick_catalog, simulate_cached
 from .fitting import (
@@ -57,6 +85,9 @@ from .fitting import (
     save_fitted,
 )
 from .zoo import FAMILIES, FitOptions, family, fit_family, resolve_features
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 BENCHMARK_FILE = "benchmark.json"
 """The benchmark's record in ``OUT`` (also the marker of a benchmark folder for ``--force``)."""
@@ -78,7 +109,10 @@ class BenchmarkOptions:
     ``runs`` maps a catalog name to a folder of already simulated (or
     imported) runs; other catalogs of ``catalogs`` are simulated through the
     run cache. ``quick`` reduces every catalog (:func:`.cache.quick_catalog`)
-    and the iterative models (fewer epochs / trees).
+    and the iterative models (fewer epochs / trees). ``scheduler``
+    (``local:N`` or a Dask scheduler address) runs the fits and the scoring
+    on that cluster (module docstring), ``task_windows`` windows of whole
+    runs per scoring task.
     """
 
     out: Path
@@ -100,6 +134,8 @@ class BenchmarkOptions:
     force: bool = False
     progress: bool = True
     command: str | None = None
+    scheduler: str | None = None
+    task_windows: int = TASK_WINDOWS
 
 
 @dataclass
@@ -176,13 +212,27 @@ def _variants(opts: BenchmarkOptions) -> list[tuple[str, str, str]]:
     return out
 
 
-def _fit_all(
-    opts: BenchmarkOptions, folders: Mapping[str, Path], stage: Path, con: Console, record: dict[str, Any]
-) -> tuple[list[_Fitted], dict[str, float]]:
-    from .zoo import ENSEMBLE_MEMBERS, conformal_for, ensemble_of
+@dataclass
+class _FitJob:
+    """One fit of the benchmark: a model variant on a training catalog with a seed, and where it is saved."""
 
-    fitted: list[_Fitted] = []
-    periods: dict[str, float] = {}
+    catalog: str
+    label: str
+    family: str
+    normalisation: str
+    seed: int
+    data: ProtocolData
+    folder: Path
+    record: dict[str, Any]
+
+
+def _model_folder(stage: Path, catalog: str, label: str, seed: int) -> Path:
+    return stage / "models" / catalog / label.replace(" ", "_").replace("(", "").replace(")", "").replace(".", "") / f"seed{seed}"
+
+
+def _fit_jobs(opts: BenchmarkOptions, folders: Mapping[str, Path], stage: Path, record: dict[str, Any],
+              periods: dict[str, float]) -> Iterator[_FitJob]:
+    """Every fit in leaderboard order (catalog, variant, seed); reads each catalog's non-test runs when reached."""
     for cat in opts.catalogs:
         runs = list(read_runs(folders[cat], splits=NON_TEST_SPLITS))
         if not runs:
@@ -200,54 +250,188 @@ def _fit_all(
             fam = FAMILIES[fam_name]
             seeds = opts.seeds if fam.randomised else opts.seeds[:1]
             for seed in seeds:
-                con.rule(f"[bold]fit[/] {label} on {cat} (seed {seed})")
-                if fam_name == "ensemble":
-                    members = [f.fitted for f in fitted if f.catalog == cat and f.seed == seed
-                               and f.family in ENSEMBLE_MEMBERS and f.label == f.family]
-                    if len(members) != len(ENSEMBLE_MEMBERS):
-                        raise ValueError(f"the ensemble needs its members {list(ENSEMBLE_MEMBERS)} in --models")
-                    fm = ensemble_of(members, data.train)
-                    fm.hyperparameters["features"] = "both"
-                    fm.conformal = conformal_for(fm.model, data.val)
-                else:
-                    fm = fit_family(fam_name, data.train, data.val, data.normaliser,
-                                    FitOptions(seed=seed, progress=opts.progress, quick=opts.quick,
-                                               epochs=opts.epochs))
-                calibrate_fitted(fm, data.train, data.val, "benchmark: validation runs")
-                folder = stage / "models" / cat / label.replace(" ", "_").replace("(", "").replace(")", "").replace(".", "") / f"seed{seed}"
                 rec = {"train_run_ids": data.train_ids, "val_run_ids": data.val_ids, "normalisation": norm,
                        "window": opts.window, "sample_period_s": periods[cat], "seed": seed, "catalog": cat}
-                storage = save_fitted(fm, folder, data.normaliser, rec, force=True)
-                con.print(f"{label} seed {seed}: fitted in {fm.train_seconds:.1f} s, {storage / 1024:.0f} KB",
-                          highlight=False)
-                fitted.append(_Fitted(cat, label, fam_name, str(fm.hyperparameters.get("features", "-")), seed,
-                                      data.normaliser, fm, folder, storage))
+                yield _FitJob(cat, label, fam_name, norm, seed, data, _model_folder(stage, cat, label, seed), rec)
+
+
+def _fit_ensemble(job: _FitJob, fitted: Sequence[_Fitted]) -> FittedModel:
+    from .zoo import ENSEMBLE_MEMBERS, conformal_for, ensemble_of
+
+    members = [f.fitted for f in fitted if f.catalog == job.catalog and f.seed == job.seed
+               and f.family in ENSEMBLE_MEMBERS and f.label == f.family]
+    if len(members) != len(ENSEMBLE_MEMBERS):
+        raise ValueError(f"the ensemble needs its members {list(ENSEMBLE_MEMBERS)} in --models")
+    fm = ensemble_of(members, job.data.train)
+    fm.hyperparameters["features"] = "both"
+    fm.conformal = conformal_for(fm.model, job.data.val)
+    return fm
+
+
+def _saved(job: _FitJob, fm: FittedModel, con: Console) -> _Fitted:
+    """Calibrate ``fm`` (fitted here), save it into the staging folder, describe it."""
+    calibrate_fitted(fm, job.data.train, job.data.val, "benchmark: validation runs")
+    storage = save_fitted(fm, job.folder, job.data.normaliser, job.record, force=True)
+    con.print(f"{job.label} seed {job.seed}: fitted in {fm.train_seconds:.1f} s, {storage / 1024:.0f} KB",
+              highlight=False)
+    return _Fitted(job.catalog, job.label, job.family, str(fm.hyperparameters.get("features", "-")), job.seed,
+                   job.data.normaliser, fm, job.folder, storage)
+
+
+def _fit_all(
+    opts: BenchmarkOptions, folders: Mapping[str, Path], stage: Path, con: Console, record: dict[str, Any],
+    client: Client | None = None,
+) -> tuple[list[_Fitted], dict[str, float]]:
+    fitted: list[_Fitted] = []
+    periods: dict[str, float] = {}
+    if client is not None:
+        return _fit_all_on_cluster(opts, folders, stage, con, record, periods, client), periods
+    for job in _fit_jobs(opts, folders, stage, record, periods):
+        con.rule(f"[bold]fit[/] {job.label} on {job.catalog} (seed {job.seed})")
+        if job.family == "ensemble":
+            fm = _fit_ensemble(job, fitted)
+        else:
+            fm = fit_family(job.family, job.data.train, job.data.val, job.data.normaliser,
+                            FitOptions(seed=job.seed, progress=opts.progress, quick=opts.quick, epochs=opts.epochs))
+        fitted.append(_saved(job, fm, con))
     return fitted, periods
+
+
+@dataclass(frozen=True)
+class FitTask:
+    """One fit on the cluster (:func:`fit_task`): what a worker needs to fit, calibrate and save a model.
+
+    ``folder`` is inside the benchmark's staging folder (beside ``OUT``), so
+    it must be a path the workers reach (a shared file system).
+    """
+
+    family: str
+    normalisation: str
+    seed: int
+    runs_dir: str
+    window: int
+    val_fraction: float
+    quick: bool
+    epochs: int | None
+    folder: str
+    record: dict[str, Any]
+
+
+def fit_task(task: FitTask) -> dict[str, Any]:
+    """Fit one benchmark model on a worker, as the local benchmark does, and save it atomically.
+
+    Reads only the non-test runs of ``task.runs_dir`` (the protocol: no test
+    run before every model is saved), builds the same train/validation split
+    (seed 0) and normalisation, fits, calibrates on the validation windows and
+    saves into ``task.folder`` (:func:`~.fitting.save_fitted`: a staging folder
+    renamed into place, so a retried task replaces a half-finished attempt).
+
+    Returns
+    -------
+    dict
+        ``train_seconds``, ``storage`` (bytes) and the ``train_run_ids`` /
+        ``val_run_ids`` the worker used (the client checks them).
+    """
+    runs = list(read_runs(task.runs_dir, splits=NON_TEST_SPLITS))
+    data = protocol_datasets(runs, task.normalisation, task.window, task.val_fraction, 0)  # type: ignore[arg-type]
+    fm = fit_family(task.family, data.train, data.val, data.normaliser,
+                    FitOptions(seed=task.seed, progress=False, quick=task.quick, epochs=task.epochs))
+    calibrate_fitted(fm, data.train, data.val, "benchmark: validation runs")
+    storage = save_fitted(fm, Path(task.folder), data.normaliser, task.record, force=True)
+    return {"train_seconds": fm.train_seconds, "storage": storage, "train_run_ids": list(data.train_ids),
+            "val_run_ids": list(data.val_ids)}
+
+
+def _loaded(job: _FitJob, result: Mapping[str, Any]) -> _Fitted:
+    """A model fitted on the cluster, loaded from its saved folder (the secure loader)."""
+    if (list(result["train_run_ids"]) != list(job.data.train_ids)
+            or list(result["val_run_ids"]) != list(job.data.val_ids)):
+        raise ValueError(f"{job.label} on {job.catalog} (seed {job.seed}): the worker split other runs than this "
+                         f"machine (does it see the same {job.record.get('catalog')} run folder?)")
+    bundle = load_bundle(job.folder)
+    rec = bundle.record
+    fm = FittedModel(str(rec.get("name") or job.family), bundle.model, float(result["train_seconds"]),
+                     dict(rec.get("hyperparameters") or {}), dict(rec.get("extra") or {}),
+                     calibration=bundle.calibration, calibration_record=dict(rec.get("calibration") or {}),
+                     conformal=load_conformal_mu(job.folder))
+    return _Fitted(job.catalog, job.label, job.family, str(fm.hyperparameters.get("features", "-")), job.seed,
+                   job.data.normaliser, fm, job.folder, int(result["storage"]))
+
+
+def _fit_all_on_cluster(
+    opts: BenchmarkOptions, folders: Mapping[str, Path], stage: Path, con: Console, record: dict[str, Any],
+    periods: dict[str, float], client: Client,
+) -> list[_Fitted]:
+    """The fit stage with every fit but the ensemble's a task on the cluster.
+
+    The fits are independent (one per family, catalog, normalisation and
+    seed): each :func:`fit_task` saves its model into the staging folder and
+    the client loads it back from there. The ensemble soft-votes its members'
+    fitted models, so it is fitted here afterwards, on the members loaded from
+    their folders, and saved as in the local benchmark.
+    """
+    jobs = list(_fit_jobs(opts, folders, stage, record, periods))
+    remote = [j for j in jobs if j.family != "ensemble"]
+    tasks = [FitTask(j.family, j.normalisation, j.seed, str(folders[j.catalog]), opts.window, opts.val_fraction,
+                     opts.quick, opts.epochs, str(j.folder), j.record) for j in remote]
+    con.rule(f"[bold]fit[/] {len(tasks)} models on {n_workers(client)} worker(s) ({opts.scheduler})")
+
+    def said(done: int, total: int) -> None:
+        con.print(f"fitted {done} of {total}", highlight=False)
+
+    keys = [f"fit-{j.catalog}-{j.label}-seed{j.seed}".replace(" ", "_") for j in remote]
+    done = run_tasks(client, fit_task, tasks, keys=keys, progress=said if opts.progress else None)
+    results = {id(j): r for j, r in zip(remote, done, strict=True)}
+    fitted: list[_Fitted] = []
+    for job in jobs:
+        if job.family == "ensemble":
+            con.rule(f"[bold]fit[/] {job.label} on {job.catalog} (seed {job.seed})")
+            fitted.append(_saved(job, _fit_ensemble(job, fitted), con))
+            continue
+        f = _loaded(job, results[id(job)])
+        con.print(f"{job.label} seed {job.seed} ({job.catalog}): fitted in {f.fitted.train_seconds:.1f} s, "
+                  f"{f.storage / 1024:.0f} KB", highlight=False)
+        fitted.append(f)
+    return fitted
 
 
 def _score_all(
     opts: BenchmarkOptions, folders: Mapping[str, Path], fitted: Sequence[_Fitted], periods: Mapping[str, float],
-    con: Console,
+    con: Console, client: Client | None = None,
 ) -> dict[tuple[str, str, str], _Scored]:
+    """Score every fitted model on every catalog's test windows.
+
+    With ``client`` the predictions are computed by cluster tasks (all
+    models of a test catalog at once, each task loading its model from the
+    staging folder: :func:`.evaluate.cluster_predictions`); the single-query
+    timing, calibration, intervals and metrics run here as without it.
+    """
     scored: dict[tuple[str, str, str], _Scored] = {}
     for test_cat in opts.catalogs:
         test_runs: list[Run] = list(read_runs(folders[test_cat], splits=("test",)))
         if not test_runs:
             raise ValueError(f"{folders[test_cat]}: no test runs for catalog {test_cat}")
         windows_by_norm: dict[int, WindowSet] = {}
+        todo: list[tuple[_Fitted, WindowSet]] = []
         for f in fitted:
             if periods[f.catalog] != common_sample_period(test_runs, f"{test_cat} test"):
                 continue  # a model is never applied to another sample period
             key = id(f.normaliser)
             if key not in windows_by_norm:
                 windows_by_norm[key] = make_windows(test_runs, f.normaliser, opts.window)
-            w = windows_by_norm[key]
+            todo.append((f, windows_by_norm[key]))
+        predictions: list[Predictions | None] = [None] * len(todo)
+        if client is not None and todo:
+            predictions = list(cluster_predictions(
+                client, [PredictRequest(f.folder, folders[test_cat], test_runs, w, f"{f.label} {f.catalog} seed{f.seed}")
+                         for f, w in todo], opts.task_windows))
+        for (f, w), pred in zip(todo, predictions, strict=True):
             first = f.seed == min(g.seed for g in fitted if g.label == f.label and g.catalog == f.catalog)
             ev: ModelEvaluation = evaluate_model(
                 f.fitted.model, f.label, w, kind=str(read_model_doc(f.folder)["kind"]),
                 train_seconds=f.fitted.train_seconds, storage_bytes=f.storage,
                 latency_sample=opts.latency_sample if first else 1, progress=False,
-                calibration=f.fitted.calibration, conformal=f.fitted.conformal)
+                calibration=f.fitted.calibration, conformal=f.fitted.conformal, predictions=pred)
             sc = scored.setdefault((f.catalog, test_cat, f.label), _Scored(w.surface, w.run_ids))
             sc.y_pred[f.seed] = ev.y_pred
             if ev.proba is not None:
@@ -331,17 +515,25 @@ def benchmark(opts: BenchmarkOptions, console: Console | None = None) -> dict[st
     for _label, fam_name, _norm in _variants(opts):
         resolve_features(fam_name, None)
     timings: dict[str, float] = {}
+    with contextlib.ExitStack() as stack:
+        client = stack.enter_context(connect(opts.scheduler)) if opts.scheduler is not None else None
+        return _benchmark(opts, con, out, t_start, timings, client)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _benchmark(opts: BenchmarkOptions, con: Console, out: Path, t_start: float, timings: dict[str, float],
+               client: Client | None) -> dict[str, Any]:
     t0 = time.perf_counter()
     folders = {cat: _run_folder(cat, opts, con) for cat in opts.catalogs}
     timings["runs"] = time.perf_counter() - t0
     record: dict[str, Any] = {}
     with atomic_dir(out, force=opts.force, marker=BENCHMARK_FILE, inputs=tuple(opts.runs.values())) as stage:
         t0 = time.perf_counter()
-        fitted, periods = _fit_all(opts, folders, stage, con, record)
+        fitted, periods = _fit_all(opts, folders, stage, con, record, client)
         timings["fit"] = time.perf_counter() - t0
         # only now is a test run read: every model is fitted, calibrated and saved
         t0 = time.perf_counter()
-        scored = _score_all(opts, folders, fitted, periods, con)
+        scored = _score_all(opts, folders, fitted, periods, con, client)
         timings["evaluate"] = time.perf_counter() - t0
         entries = _entries(opts, scored, fitted)
         write_leaderboard(entries, stage, force=True, title="roadsurface benchmark")
@@ -352,7 +544,9 @@ def benchmark(opts: BenchmarkOptions, console: Console | None = None) -> dict[st
                        "models": list(opts.models), "seeds": list(opts.seeds), "normalisation": opts.normalisation,
                        "thesis_normalisation": list(opts.thesis_normalisation), "window": opts.window,
                        "val_fraction": opts.val_fraction, "split_seed": 0, "quick": opts.quick,
-                       "latency_sample": opts.latency_sample, "n_boot": opts.n_boot},
+                       "latency_sample": opts.latency_sample, "n_boot": opts.n_boot,
+                       **({"scheduler": opts.scheduler, "workers": n_workers(client),
+                           "task_windows": opts.task_windows} if client is not None else {})},
             "protocol": {
                 "selection": "validation runs only (early stopping, Nadaraya-Watson tuning, calibration, "
                              "conformal intervals)",

@@ -1,17 +1,27 @@
 """``evaluate``: a saved model on a folder of runs, written as one result folder.
+
+On a Dask cluster (``scheduler``, :mod:`roadsurface._cluster`) the model's
+predictions are computed by tasks, one per shard of whole runs, each loading
+the saved model and reading its runs itself
+(:func:`roadsurface.evaluation.scoring.cluster_predictions`): the model
+folder and the run folder must be at a path every worker reaches. The rest
+(baselines, calibration, intervals, single-query timing, metrics, report)
+runs here as without a cluster.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
 
+from .._cluster import connect, n_workers
 from .._io import atomic_dir, check_output_dir
 from .._warn import warn
 from ..data.run_folders import read_runs
@@ -27,11 +37,21 @@ from ..evaluation.results import (
     save_predictions,
     write_results,
 )
-from ..evaluation.scoring import evaluate_model, ordered_run_infos
+from ..evaluation.scoring import (
+    TASK_WINDOWS,
+    PredictRequest,
+    cluster_predictions,
+    evaluate_model,
+    ordered_run_infos,
+    shard_runs,
+)
 from ..models.calibration import load_calibration
 from ..models.conformal import load_conformal_mu
 from .fitting import load_saved, model_storage_bytes
 from .zoo import fit_baselines
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 
 def check_run_periods(runs: Sequence[Run], doc: Mapping[str, Any], where: str | Path) -> None:
@@ -137,6 +157,8 @@ def evaluate(
     console: Console | None = None,
     command: str | None = None,
     measurement_plots: bool = True,
+    scheduler: str | None = None,
+    task_windows: int = TASK_WINDOWS,
 ) -> dict[str, Any]:
     """Evaluate a saved model on runs; write ``results.json``, ``predictions.npz`` and the report.
 
@@ -147,7 +169,44 @@ def evaluate(
     an earlier result folder is replaced only with ``force``, stale figures
     included. ``measurement_plots=False`` leaves the Appendix B plots out of
     the report (about a second per run).
+
+    ``scheduler`` (``local:N`` or a Dask scheduler address): the model's
+    predictions are computed on that cluster, one task per ``task_windows``
+    windows of whole runs (module docstring); the numbers equal those of a
+    run without it, only the timings differ (the batched time is the tasks'
+    summed predict time, the single-query times are measured here).
+    ``config`` then records the scheduler, tasks and workers.
     """
+    with contextlib.ExitStack() as stack:
+        client = None
+        if scheduler is not None:
+            check_output_dir(Path(out), force, RESULTS_FILE, inputs=(runs_dir, model_dir))
+            client = stack.enter_context(connect(scheduler))
+        return _evaluate(model_dir, runs_dir, out, split=split, name=name, latency_sample=latency_sample,
+                         allow_train_runs=allow_train_runs, force=force, progress=progress, console=console,
+                         command=command, measurement_plots=measurement_plots, client=client,
+                         scheduler=scheduler, task_windows=task_windows)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _evaluate(
+    model_dir: str | Path,
+    runs_dir: str | Path,
+    out: str | Path,
+    *,
+    split: str | None,
+    name: str | None,
+    latency_sample: int | None,
+    allow_train_runs: bool,
+    force: bool,
+    progress: bool,
+    console: Console | None,
+    command: str | None,
+    measurement_plots: bool,
+    client: Client | None,
+    scheduler: str | None,
+    task_windows: int,
+) -> dict[str, Any]:
     con = console or Console(stderr=True)
     t_start = time.perf_counter()
     dest = Path(out)
@@ -169,12 +228,23 @@ def evaluate(
     mname = name or record.get("name") or Path(model_dir).name
     storage = model_storage_bytes(model_dir)
     train_s = record.get("train_seconds", (doc.get("training") or {}).get("train_seconds"))
+    predictions = None
+    cluster: dict[str, Any] | None = None
+    if client is not None:
+        t0 = time.perf_counter()
+        n_tasks = len(shard_runs(chosen, window, task_windows))
+        con.print(f"{mname}: scoring {len(windows)} windows of {len(chosen)} runs in {n_tasks} task(s) on "
+                  f"{n_workers(client)} worker(s) ({scheduler})", highlight=False)
+        predictions = cluster_predictions(
+            client, [PredictRequest(model_dir, runs_dir, chosen, windows, str(mname))], task_windows)[0]
+        cluster = {"scheduler": scheduler, "tasks": n_tasks, "workers": n_workers(client),
+                   "task_windows": task_windows, "seconds": time.perf_counter() - t0}
     ev = evaluate_model(
         model, str(mname), windows, kind=str(doc["kind"]), train_seconds=train_s, storage_bytes=storage,
         latency_sample=latency_sample, progress=progress,
         hyperparameters=record.get("hyperparameters") or dict(doc.get("config") or {}),
         extra=record.get("extra") or {}, model_dir=str(model_dir), calibration=calibration,
-        conformal=load_conformal_mu(model_dir),
+        conformal=load_conformal_mu(model_dir), predictions=predictions,
     )
     con.print(f"{mname}: accuracy {np.mean(ev.y_pred == ev.y_true):.4f} on {len(windows)} queries")
     baselines = baseline_evaluations(all_runs, record, norm, window, windows)
@@ -197,6 +267,8 @@ def evaluate(
         "training_coverage": record.get("training_coverage"),
         "calibrated": calibration is not None,
     }
+    if cluster is not None:
+        config["cluster"] = cluster
     res = build_results([ev, *baselines], ordered_run_infos(chosen), machine_info(), config,
                         timings={"total": time.perf_counter() - t_start})
     with atomic_dir(dest, force=force, marker=RESULTS_FILE, inputs=(runs_dir, model_dir)) as stage:

@@ -86,12 +86,29 @@ def test_abs_thresholds_follow_the_deceleration_and_ebd_holds_an_overbraked_rear
     assert p.tolist() == [BR.max_pressure_MPa] * 4
 
 
+def test_abs_peak_search_keeps_its_allowance_while_a_wheel_is_briefly_released() -> None:
+    """A wheel the ABS lets go (its pressure at the demand: the EBD holds it, or it rebuilt fully) keeps the slip
+    allowance its peak search found while the car brakes straight; cornering (|a_y| above
+    ``ABS_SEARCH_MAX_AY_M_S2``) or the end of braking withdraws it (else the threshold would drop back to the
+    deceleration-dependent one and dump the wheel: dry cobblestones braked at 0.84 of mu g)."""
+    pressure = np.full((4, 4), 5.0)
+    demand = pressure.copy()
+    demand[2] = 0.0  # pedal released
+    slip = np.full((4, 4), -0.05)  # below the threshold: no dump, the ABS does not modulate
+    slip[3] = -0.5  # another car's wheels lock: the ABS dumps there
+    release, reapply = np.full((4, 1), 0.1), np.full((4, 1), 0.04)
+    search = (np.full((4, 4), 0.1), np.zeros((4, 4)), np.ones((4, 4)))
+    ay = np.array([0.0, 1.5 * brk.ABS_SEARCH_MAX_AY_M_S2, 0.0, 0.0])
+    _, active, (allowance, _, direction) = brk.abs_control(
+        BR, demand, pressure, np.zeros((4, 4)), slip, np.full((4, 4), 15.0), DT, release, reapply, search,
+        np.full(4, 8.0), ay)
+    assert not active[:3].any() and active[3].all()
+    assert allowance[0].tolist() == [0.1] * 4  # braking straight: kept
+    assert allowance[1:3].tolist() == [[0.0] * 4] * 2  # cornering, pedal released: withdrawn
+    assert direction[:3].tolist() == [[1.0] * 4] * 3
+
+
 LIBRARY = surface_library()
-LATE_PEAK = {"cobblestone_dry"}
-"""Surfaces whose friction peaks late (dry cobblestones: at slip 0.4): a slip-threshold ABS holds 0.05-0.1 and
-brakes at about half the peak there (a known limitation, docs/simulator.md's validation table)."""
-
-
 def _available_peak(ground: float | SurfaceType, speed: np.ndarray) -> np.ndarray:
     """The road's peak friction at each speed: ``mu`` for a number, Burckhardt's max over slip for a surface type
     (its exp(-c4 s v) speed term lowers the peak as the car goes faster)."""
@@ -106,7 +123,7 @@ def test_abs_straight_line_braking_reaches_mu_g(name: str, vehicle: VehicleParam
     """Full braking from 20 m/s on mu 0.1, 0.5, 0.9 and on every library surface (default friction law): the tyres'
     mean braking force over 1.0-2.0 s (ABS cycling, estimated speed; the pedal is pressed at 0.5 s) lies within
     10 % of ``m mu g`` (the ideal of Gillespie 1992, ch. 3; mu the road's peak at the speed driven), and no wheel
-    locks. Dry cobblestones are the exception (:data:`LATE_PEAK`), asserted at its measured level."""
+    locks. Dry cobblestones (peak at slip 0.3-0.4) included: the ABS's peak search (``brakes.abs_control``) finds it."""
     grounds: list[float | SurfaceType] = [0.1, 0.5, 0.9, *LIBRARY.values()]
     peaks = [g.peak_mu if isinstance(g, SurfaceType) else g for g in grounds]
     raws, failures = simulate_plans([straight_brake(20.0, 2.0, mu=mu) for mu in peaks], [Road(g) for g in grounds],
@@ -119,9 +136,6 @@ def test_abs_straight_line_braking_reaches_mu_g(name: str, vehicle: VehicleParam
         window = slice(10, 21)
         fx = sum(c[f"Fx_{w}"][window] for w in ("L1", "R1", "L2", "R2"))
         ratio = float(np.mean(-fx / (vehicle.body.mass_kg * G * _available_peak(ground, c["Vx_SM"][window]))))
-        if label in LATE_PEAK:
-            assert 0.35 <= ratio <= 0.7, (name, label, ratio)
-        else:
-            assert 0.9 <= ratio <= 1.05, (name, label, ratio)
+        assert 0.9 <= ratio <= 1.05, (name, label, ratio)
         for w in ("L1", "R1", "L2", "R2"):
             assert c[f"kappa_{w}"][window].min() > -0.5, (name, label, w)

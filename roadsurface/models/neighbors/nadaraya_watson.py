@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -57,7 +57,20 @@ from sklearn.base import ClassifierMixin, RegressorMixin
 from ...data.surfaces import N_SURFACES, NOMINAL_MU, MuToSurface, Surface
 from ..persistence import ModelFileError, register_model
 from ._base import Neighbourhoods
-from ._estimator import InstanceModel, SingleTargetModel, as_vector, class_labels, target_array
+from ._estimator import (
+    InstanceModel,
+    SingleTargetModel,
+    as_features,
+    as_vector,
+    class_labels,
+    target_array,
+)
+
+if TYPE_CHECKING:
+    from ...data.window_stream import WindowSource
+
+STREAM_CHUNK_WINDOWS = 65536
+"""Windows read per chunk by :meth:`NadarayaWatsonClassifier.fit_stream` (about 39 MB of 10 x 15 float32)."""
 
 Kernel = Callable[[np.ndarray], np.ndarray]
 
@@ -494,6 +507,64 @@ class NadarayaWatsonClassifier(ClassifierMixin, _NWBase):  # type: ignore[misc]
             self._targets = type(self)._targets
             self._fit_samples(X, lambda n: self._surfaces_and_mu(y, mu, n), run_ids, times)
         return self
+
+    def fit_stream(
+        self, source: WindowSource, use_mu: bool = True, chunk_windows: int = STREAM_CHUNK_WINDOWS,
+    ) -> NadarayaWatsonClassifier:
+        """Build the training matrix and index from a :class:`~roadsurface.data.window_stream.WindowSource`, chunk by chunk.
+
+        The ``(n, W * C)`` float32 matrix is allocated once and filled with
+        ``chunk_windows`` windows at a time as the run files are read (one
+        run's samples and one chunk of windows resident, never the windows
+        as ``(n, W, C)`` plus their pandas runs); then the neighbour-search
+        backend is built on it as :meth:`fit` builds it. The model equals
+        ``fit(ws.X, ws.surface, mu=ws.mu, run_ids=ws.run_ids, times=ws.times)``
+        on the in-memory windows ``ws`` of the same runs (``use_mu=False``:
+        ``fit(ws.X, ws.surface, ...)``, the vote over surfaces).
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        n, shape = len(source), (int(source.window), int(source.n_channels))
+        X2 = np.empty((n, shape[0] * shape[1]), dtype=np.float32)
+        surface = np.empty(n, dtype=np.int64)
+        mu = np.empty(n, dtype=np.float64)
+        times = np.empty(n, dtype=np.float64)
+        run_parts: list[np.ndarray] = []
+        pos = 0
+        for chunk in source.labelled_chunks(chunk_windows):
+            m = len(chunk)
+            flat, _ = as_features(chunk.X)
+            X2[pos : pos + m] = flat
+            surface[pos : pos + m] = chunk.surface
+            mu[pos : pos + m] = chunk.mu
+            times[pos : pos + m] = chunk.times
+            run_parts.append(chunk.run_ids)
+            pos += m
+            del chunk, flat
+        if pos != n:
+            raise RuntimeError(f"internal: the source gave {pos} windows, it has {n}")
+        run_ids = np.concatenate(run_parts) if run_parts else np.zeros(0, dtype=np.str_)
+        if use_mu:
+            self._targets = type(self)._targets
+            targets = self._surfaces_and_mu(surface, mu, n)
+        else:
+            self._targets = self._VOTE_TARGETS
+            targets = {"y": class_labels(surface, n)}
+        self._store_training(X2, shape, targets, run_ids, times)
+        return self
+
+    def predict_mu_stream(self, source: WindowSource, chunk: int = 4096) -> np.ndarray:
+        """:meth:`predict_mu` of every window of ``source``, in order, ``chunk`` windows at a time."""
+        parts = [self.predict_mu(X) for X, _ in source.chunks(chunk)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def predict_proba_stream(self, source: WindowSource, chunk: int = 4096) -> np.ndarray:
+        """:meth:`predict_proba` of every window of ``source``, in order, ``chunk`` windows at a time."""
+        parts = [self.predict_proba(X) for X, _ in source.chunks(chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, len(self.classes_)))
 
     def add(
         self, X: npt.ArrayLike, y: npt.ArrayLike, mu: npt.ArrayLike | None = None,

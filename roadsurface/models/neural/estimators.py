@@ -11,8 +11,8 @@ the pendulum's friction force). Both are registered with
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 import numpy.typing as npt
@@ -21,7 +21,13 @@ from sklearn.base import ClassifierMixin, RegressorMixin
 
 from ..persistence import labels_from_json, labels_to_json, register_model
 from .base import LSTMBase
+from .inference import InferenceCache
 from .inputs import class_labels
+from .network import LSTMNetwork
+from .training import BatchStream, EpochCallback, torch_threads, train_network
+
+if TYPE_CHECKING:
+    from ...data.window_stream import WindowSource
 
 __all__ = ["LSTMClassifier", "LSTMRegressor"]
 
@@ -154,6 +160,106 @@ class LSTMClassifier(ClassifierMixin, LSTMBase):
         """Most probable class label of each window."""
         logits = self._forward(X)
         return self.classes_[np.argmax(logits, axis=1)]
+
+    def fit_stream(
+        self,
+        source: WindowSource,
+        validation: WindowSource | None = None,
+        epoch_callback: EpochCallback | None = None,
+    ) -> Self:
+        """Train on the windows of a :class:`~roadsurface.data.window_stream.WindowSource`, read lazily.
+
+        The loop of :meth:`fit` (:func:`.training.train_network`), with its
+        batches gathered from the source's decoded slabs, so memory holds the
+        source's budget of samples instead of every window. The labels are
+        the source's surfaces. When all runs fit in half the budget, the
+        batches are those :meth:`fit` draws on the same windows (same seed:
+        the same weights); otherwise a block shuffle (every window once per
+        epoch; :meth:`WindowSource.plan`).
+
+        Parameters
+        ----------
+        source : WindowSource
+            Training windows.
+        validation : WindowSource, optional
+            Validation windows (run-wise, e.g. ``stream_protocol(...).val``),
+            scored after every epoch in chunks of 4096. Without it (or with
+            none in it) and a preset that stops early, ``validation_fraction``
+            of the windows is held out at random, as :meth:`fit` does.
+        epoch_callback : callable, optional
+            As :meth:`fit`.
+
+        Returns
+        -------
+        self
+        """
+        sizes = self._check_params()
+        train = self.resolved_training()
+        n, window, n_feat = len(source), int(source.window), int(source.n_channels)
+        if n == 0:
+            raise ValueError("the training source has no windows")
+        feature_names = self._feature_names_for(n_feat)
+        yt = self._prepare_targets(source.labels, n, fitting=True)
+        val_src: WindowSource | None
+        if validation is not None and len(validation) > 0:
+            if (int(validation.window), int(validation.n_channels)) != (window, n_feat):
+                raise ValueError(f"validation windows have shape {(validation.window, validation.n_channels)}, "
+                                 f"training {(window, n_feat)}")
+            tr_src, ytr, val_src = source, yt, validation
+            yv = self._prepare_targets(validation.labels, len(validation), fitting=False)
+        elif train.patience is not None:
+            perm = np.random.default_rng(self.random_state).permutation(n)
+            n_val = max(1, int(round(n * float(self.validation_fraction))))
+            if n_val >= n:
+                raise ValueError(f"the source has {n} window(s): too few to hold out validation_fraction="
+                                 f"{self.validation_fraction} of them for early stopping; pass "
+                                 "validation or patience=None")
+            vi, ti = np.sort(perm[:n_val]), np.sort(perm[n_val:])
+            tr_src, ytr = source.select(ti), yt[torch.from_numpy(ti)]
+            val_src, yv = source.select(vi), yt[torch.from_numpy(vi)]
+        else:
+            tr_src, ytr, val_src, yv = source, yt, None, yt[:0]
+        stream = _batch_stream(tr_src, ytr, val_src, yv, train.batch_size)
+        empty = torch.zeros((0, window, n_feat))
+        with torch_threads(self.num_threads), torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(self.random_state))
+            net = LSTMNetwork(n_feat, sizes, self._n_outputs(), self.cell_activation, float(self.dropout))
+            record = train_network(
+                net, train, empty, ytr[:0], None, yv[:0], loss_fn=self._loss, metrics_fn=self._metrics,
+                is_better=self._is_better, history_keys=self._history_keys(), l1=float(self.l1),
+                seed=int(self.random_state), checkpoint_dir=self.checkpoint_dir,
+                epoch_callback=epoch_callback, verbose=self.verbose,
+                desc=f"{type(self).__name__} ({self.preset}, streamed)", stream=stream,
+            )
+        self._set_record(record)
+        self.network_ = net.eval()
+        self.n_features_in_ = n_feat
+        self.window_ = window
+        self.feature_names_in_ = np.array(feature_names)
+        self._inference_cache = InferenceCache()
+        return self
+
+    def predict_proba_stream(self, source: WindowSource, chunk: int = 4096) -> npt.NDArray[np.float32]:
+        """:meth:`predict_proba` of every window of ``source``, in order, ``chunk`` windows at a time."""
+        parts = [self.predict_proba(X) for X, _ in source.chunks(chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, len(self.classes_)), dtype=np.float32)
+
+
+def _batch_stream(
+    train: WindowSource, ytr: torch.Tensor, val: WindowSource | None, yv: torch.Tensor, batch_size: int
+) -> BatchStream:
+    """The :class:`BatchStream` of a training source (targets ``ytr``) and a validation source."""
+
+    def epoch(permute: Any) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        for X, pos in train.epoch_batches(batch_size, permute):
+            yield torch.from_numpy(X), ytr[torch.from_numpy(pos)]
+
+    def validation() -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        assert val is not None
+        for X, pos in val.chunks():
+            yield torch.from_numpy(X), yv[torch.from_numpy(pos)]
+
+    return BatchStream(len(train), epoch, validation if val is not None else None)
 
 
 @register_model("lstm_regressor")

@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,10 +26,40 @@ from ..._io import atomic_path, write_json
 from .network import LSTMNetwork
 from .presets import TrainingPreset
 
-__all__ = ["EpochCallback", "TrainingRecord", "batched", "torch_threads", "train_network", "write_checkpoint"]
+__all__ = [
+    "BatchStream", "EpochCallback", "TrainingRecord", "batched", "torch_threads", "train_network", "write_checkpoint",
+]
 
 EpochCallback = Callable[[int, dict[str, list[float]]], bool | None]
 """``callback(epoch, history)``; returning True stops training."""
+
+
+Batches = Iterable[tuple[torch.Tensor, torch.Tensor]]
+
+
+@dataclass
+class BatchStream:
+    """Training (and validation) batches produced on demand instead of indexed from tensors in memory.
+
+    Attributes
+    ----------
+    n : int
+        Training windows per epoch.
+    epoch : callable
+        ``epoch(permute)`` -> the epoch's ``(xb, yb)`` batches: exactly
+        ``ceil(n / batch_size)`` of them, covering every training window
+        once. ``permute(m)`` draws a permutation of ``range(m)`` (a NumPy
+        array) from the loop's shuffling generator: a stream that calls it
+        once with ``m = n`` and slices the result into batches sees the
+        batches of the in-memory loop.
+    validation : callable or None
+        ``validation()`` -> ``(xv, yv)`` chunks of the validation windows in
+        order (chunks of 4096 give the outputs of :func:`batched`).
+    """
+
+    n: int
+    epoch: Callable[[Callable[[int], Any]], Batches]
+    validation: Callable[[], Batches] | None = None
 
 
 @dataclass
@@ -98,8 +128,13 @@ def train_network(
     epoch_callback: EpochCallback | None = None,
     verbose: bool = False,
     desc: str = "LSTM",
+    stream: BatchStream | None = None,
 ) -> TrainingRecord:
     """Train ``net`` in place; with a patience, restore the weights of the best validation score.
+
+    ``stream``: take the training batches (and validation chunks) from a
+    :class:`BatchStream` instead of ``Xtr`` / ``ytr`` (and ``Xval`` /
+    ``yval``, then unused); same loop, schedule, L1, early stopping.
 
     Shuffling uses a generator seeded with ``seed + 1``; dropout uses torch's
     global generator (the caller seeds it). Validation windows ``Xval`` (or
@@ -109,7 +144,7 @@ def train_network(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    n = len(Xtr)
+    n = len(Xtr) if stream is None else int(stream.n)
     steps = math.ceil(n / train.batch_size)
     opt = torch.optim.Adam(net.parameters(), lr=train.learning_rate)
     sched = None
@@ -136,12 +171,18 @@ def train_network(
     try:
         for epoch in range(1, train.epochs + 1):
             net.train()
-            perm = torch.randperm(n, generator=gen)
+            epoch_batches: Batches
+            if stream is None:
+                perm = torch.randperm(n, generator=gen)
+                epoch_batches = (
+                    (Xtr[idx], ytr[idx])
+                    for idx in (perm[s * train.batch_size : (s + 1) * train.batch_size] for s in range(steps))
+                )
+            else:
+                epoch_batches = stream.epoch(lambda m: torch.randperm(m, generator=gen).numpy())
             tot_loss = 0.0
             tot_metric: dict[str, float] = {}
-            for s in range(steps):
-                idx = perm[s * train.batch_size : (s + 1) * train.batch_size]
-                xb, yb = Xtr[idx], ytr[idx]
+            for xb, yb in epoch_batches:
                 out = net(xb)
                 loss = loss_fn(out, yb)
                 if l1 > 0:
@@ -153,7 +194,7 @@ def train_network(
                 opt.step()
                 if sched is not None:
                     sched.step()
-                w = len(idx)
+                w = len(yb)
                 tot_loss += float(loss.detach()) * w
                 for k, v in metrics_fn(out.detach(), yb).items():
                     tot_metric[k] = tot_metric.get(k, 0.0) + v * w
@@ -162,12 +203,21 @@ def train_network(
                 history[k].append(v / n)
             history["lr"].append(float(opt.param_groups[0]["lr"]))
             score: dict[str, float] = {}
-            if Xval is not None:
+            validation = stream.validation if stream is not None else None
+            if (Xval is not None and stream is None) or validation is not None:
                 net.eval()
                 with torch.inference_mode():
-                    vout = batched(net, Xval)
-                    score = {"val_loss": float(loss_fn(vout, yval))}
-                    score.update({f"val_{k}": v for k, v in metrics_fn(vout, yval).items()})
+                    if validation is None:
+                        assert Xval is not None
+                        vout, vy = batched(net, Xval), yval
+                    else:
+                        outs, ys = [], []
+                        for xv, yv_chunk in validation():
+                            outs.append(net(xv))
+                            ys.append(yv_chunk)
+                        vout, vy = torch.cat(outs), torch.cat(ys)
+                    score = {"val_loss": float(loss_fn(vout, vy))}
+                    score.update({f"val_{k}": v for k, v in metrics_fn(vout, vy).items()})
                 for k, v in score.items():
                     history[k].append(v)
             history["seconds"].append(time.perf_counter() - t0)
