@@ -244,6 +244,10 @@ class LSTMBase(BaseEstimator, ABC):
                 epoch_callback=epoch_callback, verbose=self.verbose,
                 desc=f"{type(self).__name__} ({self.preset})",
             )
+        return self._fitted(net, record, n_feat, window, feature_names)
+
+    def _fitted(self, net: Any, record: TrainingRecord, n_feat: int, window: int, feature_names: Any) -> Any:
+        """Store the fitted state (``network_``, ``n_features_in_``, ``window_``, ``feature_names_in_``); ``self``."""
         self._set_record(record)
         self.network_ = net.eval()
         self.n_features_in_ = n_feat

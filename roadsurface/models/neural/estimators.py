@@ -21,7 +21,6 @@ from sklearn.base import ClassifierMixin, RegressorMixin
 
 from ..persistence import labels_from_json, labels_to_json, register_model
 from .base import LSTMBase
-from .inference import InferenceCache
 from .inputs import class_labels
 from .network import LSTMNetwork
 from .training import BatchStream, EpochCallback, torch_threads, train_network
@@ -231,13 +230,7 @@ class LSTMClassifier(ClassifierMixin, LSTMBase):
                 epoch_callback=epoch_callback, verbose=self.verbose,
                 desc=f"{type(self).__name__} ({self.preset}, streamed)", stream=stream,
             )
-        self._set_record(record)
-        self.network_ = net.eval()
-        self.n_features_in_ = n_feat
-        self.window_ = window
-        self.feature_names_in_ = np.array(feature_names)
-        self._inference_cache = InferenceCache()
-        return self
+        return self._fitted(net, record, n_feat, window, feature_names)
 
     def predict_proba_stream(self, source: WindowSource, chunk: int = 4096) -> npt.NDArray[np.float32]:
         """:meth:`predict_proba` of every window of ``source``, in order, ``chunk`` windows at a time."""
