@@ -139,23 +139,30 @@ def calibrate_fitted(
     Calibration or None
     """
     prior = class_prior(train.surface)
+    proba = surface_proba(fitted.model, val.X) if len(val) else None
+    return calibrate_from_proba(fitted, proba, val.surface, val.run_ids, prior, source)
+
+
+def calibrate_from_proba(fitted: FittedModel, proba: Any, labels: Any, run_ids: Any, prior: Any,
+                         source: str) -> Calibration | None:
+    """The calibration step of :func:`calibrate_fitted` from validation probabilities already computed
+    (None: the model gives none), their labels and run ids, and the training class prior."""
     fitted.calibration = None
-    if len(val) == 0:
+    if len(labels) == 0:
         fitted.calibration_record = {"file": None, "reason": "no validation windows", "class_prior": list(prior)}
         return None
-    proba = surface_proba(fitted.model, val.X)
     if proba is None:
         fitted.calibration_record = {"file": None, "reason": "the model gives no surface probabilities",
                                      "class_prior": list(prior)}
         return None
-    run_ids = tuple(dict.fromkeys(str(r) for r in val.run_ids))
-    cal = replace(fit_calibration(proba, val.surface, prior), run_ids=run_ids, source=source)
+    ids = tuple(dict.fromkeys(str(r) for r in run_ids))
+    cal = replace(fit_calibration(proba, labels, prior), run_ids=ids, source=source)
     if cal.method == "none":
         fitted.calibration_record = {"file": None, "reason": "no validation window has an estimate",
                                      "class_prior": list(prior)}
         return None
     fitted.calibration = cal
-    fitted.calibration_record = calibration_record(cal, proba, val.surface)
+    fitted.calibration_record = calibration_record(cal, proba, labels)
     return cal
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -37,7 +36,7 @@ from .fitting import (
     TRAINING_RECORD,
     FittedModel,
     calibrate_fitted,
-    calibration_record,
+    calibrate_from_proba,
     common_sample_period,
     report_calibration,
     save_fitted,
@@ -227,28 +226,12 @@ def _stream_proba(model: Any, source: Any) -> Any:
 
 def _calibrate_streamed(fm: FittedModel, data: StreamProtocol) -> Any:
     """:func:`.fitting.calibrate_fitted` on the validation source (probabilities computed chunk by chunk)."""
-    from ..models.calibration import class_prior, fit_calibration
+    from ..models.calibration import class_prior
 
-    prior = class_prior(data.train.labels)
-    fm.calibration = None
     val = data.val
-    if len(val) == 0:
-        fm.calibration_record = {"file": None, "reason": "no validation windows", "class_prior": list(prior)}
-        return None
-    proba = _stream_proba(fm.model, val)
-    if proba is None:
-        fm.calibration_record = {"file": None, "reason": "the model gives no surface probabilities",
-                                 "class_prior": list(prior)}
-        return None
-    cal = replace(fit_calibration(proba, val.labels, prior), run_ids=tuple(dict.fromkeys(str(r) for r in val.window_run_ids())),
-                  source="train: validation runs")
-    if cal.method == "none":
-        fm.calibration_record = {"file": None, "reason": "no validation window has an estimate",
-                                 "class_prior": list(prior)}
-        return None
-    fm.calibration = cal
-    fm.calibration_record = calibration_record(cal, proba, val.labels)
-    return cal
+    proba = _stream_proba(fm.model, val) if len(val) else None
+    return calibrate_from_proba(fm, proba, val.labels, val.window_run_ids(), class_prior(data.train.labels),
+                                "train: validation runs")
 
 
 def _fit_streamed(model: str, data: StreamProtocol, params: dict[str, Any], opts: Mapping[str, Any]) -> FittedModel:
